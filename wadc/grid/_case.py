@@ -1,0 +1,372 @@
+"""Case files: a folder with ``case.toml`` and one CSV table per component type.
+
+Each table's columns are fixed by a schema under ``wadc/grid/data/schema/`` (attribute, type, unit,
+default, description), in the manner of PyPSA's component attribute tables. Data files may start
+with ``#`` comment lines naming their source.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import tomllib
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wadc.grid._errors import CaseError
+from wadc.grid._network import BUS_TYPE_CODES, Network
+
+SCHEMA_DIR = Path(str(resources.files("wadc.grid") / "data" / "schema"))
+DATA_DIR = Path(str(resources.files("wadc.grid") / "data"))
+MACHINE_MODELS = ("classical", "two-axis")
+
+
+@dataclass(frozen=True)
+class Machine:
+    """Synchronous machine parameters on the machine base (see ``schema/machines.csv``)."""
+
+    name: str
+    mbase_mva: float
+    h_s: float
+    d_pu: float
+    ra_pu: float
+    xl_pu: float
+    xd_pu: float
+    xq_pu: float
+    xd1_pu: float
+    xq1_pu: float
+    td01_s: float
+    tq01_s: float
+
+
+@dataclass(frozen=True)
+class Exciter:
+    """IEEE DC1 exciter (see ``schema/exciters.csv``)."""
+
+    name: str
+    tr_s: float
+    ka: float
+    ta_s: float
+    ke: float
+    te_s: float
+    kf: float
+    tf_s: float
+    vrmax_pu: float
+    vrmin_pu: float
+    e1_pu: float
+    se1: float
+    e2_pu: float
+    se2: float
+
+
+@dataclass(frozen=True)
+class Governor:
+    """TGOV1-type governor and turbine (see ``schema/governors.csv``)."""
+
+    name: str
+    r_pu: float
+    t1_s: float
+    t2_s: float
+    t3_s: float
+    vmax_pu: float
+    vmin_pu: float
+    dt_pu: float
+    mbase_mva: float
+
+
+@dataclass(frozen=True)
+class Pss:
+    """Speed-input PSS: washout and two lead-lag blocks (see ``schema/pss.csv``)."""
+
+    name: str
+    k_pu: float
+    tw_s: float
+    t1_s: float
+    t2_s: float
+    t3_s: float
+    t4_s: float
+    vsmax_pu: float
+    vsmin_pu: float
+
+
+@dataclass(frozen=True)
+class Generator:
+    """A generator's dynamic assignment: machine model and the controls it has."""
+
+    name: str
+    bus: int
+    model: str
+    machine: Machine
+    exciter: Exciter | None
+    governor: Governor | None
+    pss: Pss | None
+
+
+@dataclass(frozen=True)
+class Case:
+    """A dynamic case: the network with its operating point, and every generator's models."""
+
+    name: str
+    title: str
+    frequency_hz: float
+    network: Network
+    generators: tuple[Generator, ...]
+    path: str
+    sources: dict[str, str]
+
+    @property
+    def gen_names(self) -> tuple[str, ...]:
+        return tuple(g.name for g in self.generators)
+
+    def with_overrides(self, machine_model: str | None = None, no_controls: bool = False) -> Case:
+        """A copy with one machine model for every unit and/or all controls removed."""
+        from dataclasses import replace
+
+        if machine_model is not None and machine_model not in MACHINE_MODELS:
+            raise CaseError(
+                f"machine model {machine_model!r} is not one of {', '.join(MACHINE_MODELS)}"
+            )
+        gens = []
+        for g in self.generators:
+            g2 = g
+            if machine_model is not None:
+                g2 = replace(g2, model=machine_model)
+            if no_controls:
+                g2 = replace(g2, exciter=None, governor=None, pss=None)
+            gens.append(g2)
+        return replace(self, generators=tuple(gens))
+
+    def with_network(self, network: Network) -> Case:
+        from dataclasses import replace
+
+        return replace(self, network=network)
+
+
+def read_schema(table: str) -> list[dict[str, str]]:
+    """The schema rows (attribute, type, unit, default, description) of a table."""
+    with open(SCHEMA_DIR / f"{table}.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def read_table(path: Path, table: str) -> list[dict[str, Any]]:
+    """Read one data CSV, checking its header against the schema and converting every field.
+
+    Raises
+    ------
+    CaseError
+        Naming the file, table, row, field and value of the first problem.
+    """
+    schema = read_schema(table)
+    names = [s["attribute"] for s in schema]
+    try:
+        with open(path, newline="") as fh:
+            lines = [ln for ln in fh if not ln.lstrip().startswith("#") and ln.strip()]
+    except OSError as exc:
+        raise CaseError(f"{path}: table {table}: cannot read: {exc.strerror}") from exc
+    reader = csv.DictReader(lines)
+    header = reader.fieldnames or []
+    unknown = [h for h in header if h not in names]
+    if unknown:
+        raise CaseError(f"{path}: table {table}: unknown field(s) {', '.join(unknown)}")
+    rows = []
+    for row_no, raw in enumerate(reader, start=1):
+        row: dict[str, Any] = {}
+        for spec in schema:
+            name = spec["attribute"]
+            value = (raw.get(name) or "").strip()
+            where = f"{path}: table {table}: row {row_no}: field {name}"
+            if value == "":
+                if spec["default"] == "" and spec["type"] != "str":
+                    raise CaseError(f"{where}: missing value (unit {spec['unit'] or '-'})")
+                value = spec["default"]
+            row[name] = _convert(value, spec["type"], where)
+        rows.append(row)
+    return rows
+
+
+def _convert(value: str, kind: str, where: str) -> Any:
+    try:
+        if kind == "int":
+            return int(float(value))
+        if kind == "float":
+            out = float(value)
+            if not math.isfinite(out):
+                raise ValueError
+            return out
+    except ValueError:
+        raise CaseError(f"{where}: value {value!r} is not a finite {kind}") from None
+    return value
+
+
+def _records(rows: list[dict[str, Any]], cls: type, path: Path, table: str) -> dict[str, Any]:
+    keys = {f.name for f in fields(cls)}
+    out = {}
+    for row_no, row in enumerate(rows, start=1):
+        rec = cls(**{k: v for k, v in row.items() if k in keys})
+        if rec.name in out:
+            raise CaseError(f"{path}: table {table}: row {row_no}: duplicate name {rec.name!r}")
+        out[rec.name] = rec
+    return out
+
+
+def _check_positive(path: Path, table: str, recs: dict[str, Any], names: tuple[str, ...]) -> None:
+    for row_no, rec in enumerate(recs.values(), start=1):
+        for name in names:
+            value = getattr(rec, name)
+            if not value > 0:
+                raise CaseError(
+                    f"{path}: table {table}: row {row_no} ({rec.name}): field {name}: "
+                    f"value {value} must be positive"
+                )
+
+
+def load_case(case: str | Path) -> Case:
+    """Load a case by name (``ieee39``), by folder, or from a MATPOWER ``.m`` file.
+
+    A MATPOWER file gives only the network: every generator is then a classical machine with
+    H = 5 s and x'd = 0.3 pu on its own base, with no controls.
+    """
+    path = Path(case)
+    if path.suffix == ".m":
+        return _case_from_matpower(path)
+    folder = path if path.is_dir() else DATA_DIR / str(case)
+    toml_path = folder / "case.toml"
+    if not toml_path.is_file():
+        raise CaseError(f"{case}: no case.toml in {folder} and no built-in case of that name")
+    try:
+        meta = tomllib.loads(toml_path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError(f"{toml_path}: {exc}") from exc
+    try:
+        info = meta["case"]
+        tables = meta["tables"]
+        base_mva = float(info["base_mva"])
+        freq = float(info["frequency_hz"])
+    except KeyError as exc:
+        raise CaseError(f"{toml_path}: missing field {exc.args[0]}") from None
+    t = {name: folder / tables[name] for name in tables}
+    required = ("buses", "branches", "generators", "machines", "exciters", "governors", "pss")
+    for name in required:
+        if name not in t:
+            raise CaseError(f"{toml_path}: [tables]: missing table {name}")
+    buses = read_table(t["buses"], "buses")
+    branches = read_table(t["branches"], "branches")
+    gens = read_table(t["generators"], "generators")
+    for row_no, b in enumerate(buses, start=1):
+        if b["type"] not in BUS_TYPE_CODES:
+            raise CaseError(
+                f"{t['buses']}: table buses: row {row_no}: field type: value {b['type']!r} "
+                "is not PQ, PV or slack"
+            )
+    machines = _records(read_table(t["machines"], "machines"), Machine, t["machines"], "machines")
+    exciters = _records(read_table(t["exciters"], "exciters"), Exciter, t["exciters"], "exciters")
+    governors = _records(
+        read_table(t["governors"], "governors"), Governor, t["governors"], "governors"
+    )
+    psss = _records(read_table(t["pss"], "pss"), Pss, t["pss"], "pss")
+    _check_positive(t["machines"], "machines", machines, ("mbase_mva", "h_s", "xd1_pu"))
+    _check_positive(t["exciters"], "exciters", exciters, ("ka", "ta_s", "te_s", "tf_s"))
+    _check_positive(t["governors"], "governors", governors, ("r_pu", "t1_s", "t3_s", "mbase_mva"))
+    _check_positive(t["pss"], "pss", psss, ("tw_s", "t2_s", "t4_s"))
+
+    def col(rows: list[dict[str, Any]], key: str) -> np.ndarray:
+        return np.array([r[key] for r in rows])
+
+    net = Network(
+        base_mva=base_mva,
+        bus=col(buses, "bus").astype(int),
+        bus_type=np.array([BUS_TYPE_CODES[b["type"]] for b in buses], dtype=int),
+        pd=col(buses, "pd_mw").astype(float),
+        qd=col(buses, "qd_mvar").astype(float),
+        gs=col(buses, "gs_mw").astype(float),
+        bs=col(buses, "bs_mvar").astype(float),
+        vm0=col(buses, "vm_pu").astype(float),
+        va0_deg=col(buses, "va_deg").astype(float),
+        f=col(branches, "from_bus").astype(int),
+        t=col(branches, "to_bus").astype(int),
+        r=col(branches, "r_pu").astype(float),
+        x=col(branches, "x_pu").astype(float),
+        b=col(branches, "b_pu").astype(float),
+        rate_a=col(branches, "rate_a_mva").astype(float),
+        ratio=col(branches, "ratio").astype(float),
+        shift_deg=col(branches, "angle_deg").astype(float),
+        in_service=col(branches, "status").astype(int) > 0,
+        gen_bus=col(gens, "bus").astype(int),
+        pg=col(gens, "pg_mw").astype(float),
+        qg=col(gens, "qg_mvar").astype(float),
+        vg=col(gens, "vg_pu").astype(float),
+        qmax=col(gens, "qmax_mvar").astype(float),
+        qmin=col(gens, "qmin_mvar").astype(float),
+        gen_on=col(gens, "status").astype(int) > 0,
+        gen_names=tuple(str(g["name"]) for g in gens),
+        source=str(folder),
+    )
+    generators = []
+    for row_no, g in enumerate(gens, start=1):
+        where = f"{t['generators']}: table generators: row {row_no}"
+        if g["model"] not in MACHINE_MODELS:
+            raise CaseError(
+                f"{where}: field model: value {g['model']!r} is not one of "
+                f"{', '.join(MACHINE_MODELS)}"
+            )
+
+        def pick(table: dict[str, Any], field_name: str, where: str = where, g: dict = g) -> Any:
+            key = g[field_name]
+            if not key:
+                return None
+            if key not in table:
+                raise CaseError(f"{where}: field {field_name}: no record named {key!r}")
+            return table[key]
+
+        machine = pick(machines, "name") if g["name"] in machines else None
+        if machine is None:
+            raise CaseError(f"{where}: field name: no machine record named {g['name']!r}")
+        generators.append(
+            Generator(
+                name=g["name"],
+                bus=int(g["bus"]),
+                model=g["model"],
+                machine=machine,
+                exciter=pick(exciters, "exciter"),
+                governor=pick(governors, "governor"),
+                pss=pick(psss, "pss"),
+            )
+        )
+    return Case(
+        name=str(info.get("name", folder.name)),
+        title=str(info.get("title", "")),
+        frequency_hz=freq,
+        network=net,
+        generators=tuple(generators),
+        path=str(folder),
+        sources={k: str(v) for k, v in meta.get("sources", {}).items()},
+    )
+
+
+def _case_from_matpower(path: Path) -> Case:
+    from wadc.grid._matpower import read_matpower
+    from wadc.grid._network import network_from_matpower
+
+    mpc = read_matpower(path)
+    names = [f"G{k + 1}" for k in range(mpc.gen.shape[0])]
+    net = network_from_matpower(
+        mpc.base_mva, mpc.bus, mpc.gen, mpc.branch, gen_names=names, source=str(path)
+    )
+    gens = []
+    for k, name in enumerate(names):
+        mbase = float(mpc.gen[k, 6]) if mpc.gen.shape[1] > 6 and mpc.gen[k, 6] > 0 else 100.0
+        machine = Machine(name, mbase, 5.0, 0.0, 0.0, 0.0, 1.8, 1.7, 0.3, 0.3, 6.0, 0.5)
+        gens.append(Generator(name, int(net.gen_bus[k]), "classical", machine, None, None, None))
+    return Case(
+        name=path.stem,
+        title=f"MATPOWER case {path.name} (classical machines, typical data)",
+        frequency_hz=60.0,
+        network=net,
+        generators=tuple(gens),
+        path=str(path),
+        sources={"network": str(path), "machines": "typical values: H = 5 s, x'd = 0.3 pu"},
+    )

@@ -1,0 +1,501 @@
+"""The power-system DAE: machines, exciters, governors, PSSs and the algebraic network.
+
+Models (Sauer & Pai, "Power System Dynamics and Stability", 1998, ch. 3, 4 and 7; IEEE Std 421.5):
+
+* two-axis machine: states delta, omega, E'q, E'd; stator algebraic equations with ra, x'd, x'q;
+* classical machine: states delta, omega; constant E' behind x'd;
+* IEEE DC1 exciter with exponential saturation SE(Efd) = Ax exp(Bx Efd) and an optional voltage
+  transducer lag TR; regulator output limited (non-windup);
+* TGOV1 governor: droop R, valve lag T1 with limits, turbine lead-lag T2/T3, damping Dt;
+* speed-input PSS: gain, washout Tw, two lead-lag blocks, output limits.
+
+Loads are constant impedances taken at the power-flow voltage, so the network equations
+``I = Y V`` are linear. They are solved exactly together with the stator equations after Kron
+reduction of the network onto the generator buses; bus voltages elsewhere are recovered from the
+generator-bus voltages by the same reduction. Every quantity is per unit on the system base;
+machine data are converted from their own bases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from wadc.grid._case import Case
+from wadc.grid._errors import CaseError
+from wadc.grid._network import Network, make_ybus
+from wadc.grid._powerflow import PowerFlowResult, solve_power_flow
+
+
+@dataclass
+class NetworkState:
+    """The network as the dynamic model sees it: admittances with loads and any fault shunts."""
+
+    net: Network
+    y_load: np.ndarray  # constant-impedance load admittance per bus (pu)
+    y_fault: np.ndarray  # fault shunt admittance per bus (pu)
+    gen_rows: np.ndarray  # bus rows of the generators
+    yred: np.ndarray = field(init=False)  # reduced admittance at generator buses (complex)
+    recover: np.ndarray = field(init=False)  # V_all = recover @ V_gen
+    yf: object = field(init=False)
+    yt: object = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.update()
+
+    def update(self) -> None:
+        ybus, self.yf, self.yt = make_ybus(self.net)
+        y = ybus.toarray() + np.diag(self.y_load + self.y_fault)
+        n = y.shape[0]
+        g = self.gen_rows
+        other = np.setdiff1d(np.arange(n), g)
+        y_gg = y[np.ix_(g, g)]
+        y_go = y[np.ix_(g, other)]
+        y_og = y[np.ix_(other, g)]
+        y_oo = y[np.ix_(other, other)]
+        k = -np.linalg.solve(y_oo, y_og)  # V_other = k @ V_gen
+        self.yred = y_gg + y_go @ k
+        rec = np.zeros((n, len(g)), dtype=complex)
+        rec[g, np.arange(len(g))] = 1.0
+        rec[other] = k
+        self.recover = rec
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Where each state lives in the state vector, and its name."""
+
+    names: tuple[str, ...]
+    delta: np.ndarray
+    omega: np.ndarray
+    eq1: np.ndarray  # of two-axis machines
+    ed1: np.ndarray
+    efd: np.ndarray  # of machines with exciters
+    vr: np.ndarray
+    rf: np.ndarray
+    vm: np.ndarray  # transducer state of exciters with TR > 0
+    pv: np.ndarray  # governors
+    pt: np.ndarray
+    xw: np.ndarray  # PSS
+    x1: np.ndarray
+    x2: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+
+def _se_coeffs(e1: float, se1: float, e2: float, se2: float) -> tuple[float, float]:
+    """Ax, Bx of SE(E) = Ax exp(Bx E) through (E1, SE1) and (E2, SE2)."""
+    if se1 <= 0 or se2 <= 0 or e1 == e2:
+        return 0.0, 0.0
+    bx = np.log(se1 / se2) / (e1 - e2)
+    return float(se1 / np.exp(bx * e1)), float(bx)
+
+
+class DynamicModel:
+    """The nonlinear model of a case about its power-flow operating point.
+
+    Parameters
+    ----------
+    case : Case
+        Network, operating point and generator models.
+    pf : PowerFlowResult, optional
+        A solved power flow; solved here when omitted.
+
+    Notes
+    -----
+    State derivatives are ``f(x, u)`` with inputs ``u = [vref modulation (ng); mechanical torque
+    modulation (ng)]`` in pu. Algebraic variables (generator-bus voltages and stator currents) are
+    computed by :meth:`algebraic` for a given state.
+    """
+
+    def __init__(self, case: Case, pf: PowerFlowResult | None = None) -> None:
+        self.case = case
+        self.pf = pf if pf is not None else solve_power_flow(case.network)
+        net = self.pf.net
+        sb = net.base_mva
+        self.omega_b = 2 * np.pi * case.frequency_hz
+        gens = case.generators
+        self.ng = ng = len(gens)
+        if tuple(net.gen_names) != tuple(g.name for g in gens):
+            raise CaseError(f"{case.path}: generator table and dynamic records disagree")
+        gen_rows = net.gen_i
+        if len(np.unique(gen_rows)) != ng:
+            raise CaseError(
+                f"{case.path}: generators: more than one generator on one bus is not supported"
+            )
+        self.gen_names = tuple(g.name for g in gens)
+        # Machine data on the system base.
+        m = [g.machine for g in gens]
+        scale = np.array([sb / mm.mbase_mva for mm in m])  # impedance factor
+        self.h = np.array([mm.h_s for mm in m]) / scale
+        self.d = np.array([mm.d_pu for mm in m]) / scale
+        self.ra = np.array([mm.ra_pu for mm in m]) * scale
+        self.xd = np.array([mm.xd_pu for mm in m]) * scale
+        self.xq = np.array([mm.xq_pu for mm in m]) * scale
+        self.xd1 = np.array([mm.xd1_pu for mm in m]) * scale
+        xq1 = np.array([mm.xq1_pu for mm in m]) * scale
+        self.two_axis = np.array([g.model == "two-axis" for g in gens])
+        # A classical machine is a constant E' behind x'd: x'q = x'd.
+        self.xq1 = np.where(self.two_axis, xq1, self.xd1)
+        self.td01 = np.array([mm.td01_s for mm in m])
+        self.tq01 = np.array([mm.tq01_s for mm in m])
+        self.ta_gen = np.flatnonzero(self.two_axis)
+        # q-axis transient dynamics only where T'q0 > 0 (else E'd stays constant).
+        self.has_ed1 = self.two_axis & (self.tq01 > 0)
+        # Exciters.
+        self.exc_gen = np.array([k for k, g in enumerate(gens) if g.exciter is not None], int)
+        ex = [gens[k].exciter for k in self.exc_gen]
+        self.ka = np.array([e.ka for e in ex])
+        self.ta = np.array([e.ta_s for e in ex])
+        self.ke = np.array([e.ke for e in ex])
+        self.te = np.array([e.te_s for e in ex])
+        self.kf = np.array([e.kf for e in ex])
+        self.tf = np.array([e.tf_s for e in ex])
+        self.vrmax = np.array([e.vrmax_pu for e in ex])
+        self.vrmin = np.array([e.vrmin_pu for e in ex])
+        self.tr = np.array([e.tr_s for e in ex])
+        sat = np.array([_se_coeffs(e.e1_pu, e.se1, e.e2_pu, e.se2) for e in ex]).reshape(-1, 2)
+        self.ax, self.bx = sat[:, 0], sat[:, 1]
+        self.tr_exc = np.flatnonzero(self.tr > 0)  # exciter rows with a transducer state
+        # Governors.
+        self.gov_gen = np.array([k for k, g in enumerate(gens) if g.governor is not None], int)
+        gv = [gens[k].governor for k in self.gov_gen]
+        gscale = np.array([sb / g.mbase_mva for g in gv])
+        self.gov_r = np.array([g.r_pu for g in gv]) * gscale
+        self.gov_t1 = np.array([g.t1_s for g in gv])
+        self.gov_t2 = np.array([g.t2_s for g in gv])
+        self.gov_t3 = np.array([g.t3_s for g in gv])
+        self.gov_vmax = np.array([g.vmax_pu for g in gv]) / gscale
+        self.gov_vmin = np.array([g.vmin_pu for g in gv]) / gscale
+        self.gov_dt = np.array([g.dt_pu for g in gv]) / gscale
+        # PSSs (output added to the exciter input of the same generator).
+        self.pss_gen = np.array([k for k, g in enumerate(gens) if g.pss is not None], int)
+        for k in self.pss_gen:
+            if gens[k].exciter is None:
+                raise CaseError(f"{case.path}: generator {gens[k].name}: a PSS needs an exciter")
+        ps = [gens[k].pss for k in self.pss_gen]
+        self.pss_k = np.array([p.k_pu for p in ps])
+        self.pss_tw = np.array([p.tw_s for p in ps])
+        self.pss_t1 = np.array([p.t1_s for p in ps])
+        self.pss_t2 = np.array([p.t2_s for p in ps])
+        self.pss_t3 = np.array([p.t3_s for p in ps])
+        self.pss_t4 = np.array([p.t4_s for p in ps])
+        self.pss_max = np.array([p.vsmax_pu for p in ps])
+        self.pss_min = np.array([p.vsmin_pu for p in ps])
+        exc_row = {int(k): i for i, k in enumerate(self.exc_gen)}
+        self.pss_exc = np.array([exc_row[int(k)] for k in self.pss_gen], int)
+        self.layout = self._make_layout()
+        # Network with constant-impedance loads at the power-flow voltage.
+        vm = self.pf.vm
+        y_load = (net.pd - 1j * net.qd) / sb / vm**2
+        self.net0 = NetworkState(net, y_load, np.zeros(net.n_bus, complex), gen_rows)
+        self.x0, self.consts = self._initialise()
+
+    # ------------------------------------------------------------------ layout
+    def _make_layout(self) -> StateLayout:
+        names: list[str] = []
+        slots: dict[str, list[int]] = {
+            k: [] for k in ("delta", "omega", "eq1", "ed1", "efd", "vr", "rf", "vm", "pv", "pt")
+        }
+        slots.update({"xw": [], "x1": [], "x2": []})
+        exc_of = {int(k): i for i, k in enumerate(self.exc_gen)}
+        gov_of = {int(k): i for i, k in enumerate(self.gov_gen)}
+        pss_of = {int(k): i for i, k in enumerate(self.pss_gen)}
+
+        def add(kind: str, gname: str) -> None:
+            slots[kind].append(len(names))
+            names.append(f"{kind}_{gname}")
+
+        for k, gname in enumerate(self.gen_names):
+            add("delta", gname)
+            add("omega", gname)
+            if self.two_axis[k]:
+                add("eq1", gname)
+            if self.has_ed1[k]:
+                add("ed1", gname)
+            if k in exc_of:
+                add("efd", gname)
+                add("vr", gname)
+                add("rf", gname)
+                if self.tr[exc_of[k]] > 0:
+                    add("vm", gname)
+            if k in gov_of:
+                add("pv", gname)
+                add("pt", gname)
+            if k in pss_of:
+                add("xw", gname)
+                add("x1", gname)
+                add("x2", gname)
+        return StateLayout(
+            names=tuple(names), **{k: np.array(v, dtype=int) for k, v in slots.items()}
+        )
+
+    # ------------------------------------------------------------ initialise
+    def _initialise(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        pf, net = self.pf, self.pf.net
+        g = self.net0.gen_rows
+        v = pf.v[g]
+        s = (pf.pg + 1j * pf.qg) / net.base_mva
+        i = np.conj(s / v)
+        # Rotor angle from E_Q = V + (ra + j xq) I (Sauer & Pai 7.4).
+        e_q = v + (self.ra + 1j * self.xq) * i
+        delta = np.angle(e_q)
+        # Classical machines: the angle of E' behind x'd.
+        e_cl = v + (self.ra + 1j * self.xd1) * i
+        delta = np.where(self.two_axis, delta, np.angle(e_cl))
+        rot = 1j * np.exp(-1j * delta)  # network frame -> dq
+        vdq, idq = rot * v, rot * i
+        vd, vq, id_, iq = vdq.real, vdq.imag, idq.real, idq.imag
+        ed1 = vd + self.ra * id_ - self.xq1 * iq
+        eq1 = vq + self.ra * iq + self.xd1 * id_
+        efd = eq1 + (self.xd - self.xd1) * id_
+        te = ed1 * id_ + eq1 * iq + (self.xq1 - self.xd1) * id_ * iq
+        lay = self.layout
+        x = np.zeros(lay.n)
+        x[lay.delta] = delta
+        x[lay.omega] = 1.0
+        x[lay.eq1] = eq1[self.two_axis]
+        x[lay.ed1] = ed1[self.has_ed1]
+        consts: dict[str, np.ndarray] = {
+            "eq1": eq1.copy(),
+            "ed1": ed1.copy(),
+            "efd": efd.copy(),
+            "tm": te.copy(),
+            "vref": np.zeros(len(self.exc_gen)),
+            "pref": np.zeros(len(self.gov_gen)),
+        }
+        # Machines whose q-axis is not dynamic must have E'd = const; two-axis with T'q0 > 0
+        # reach E'd = (xq - x'q) Iq at equilibrium automatically.
+        ex = self.exc_gen
+        if len(ex):
+            e = efd[ex]
+            se = self.ax * np.exp(self.bx * e)
+            vr = (self.ke + se) * e
+            x[lay.efd] = e
+            x[lay.vr] = vr
+            x[lay.rf] = self.kf / self.tf * e
+            vt = np.abs(v[ex])
+            x[lay.vm] = vt[self.tr_exc]
+            consts["vref"] = vt + vr / self.ka
+            bad = (vr > self.vrmax + 1e-9) | (vr < self.vrmin - 1e-9)
+            if bad.any():
+                names = [self.gen_names[k] for k in ex[bad]]
+                raise CaseError(
+                    f"{self.case.path}: exciters of {', '.join(names)}: the regulator output "
+                    "needed at the operating point lies outside [vrmin, vrmax]"
+                )
+        gv = self.gov_gen
+        if len(gv):
+            tm = te[gv]
+            x[lay.pv] = tm
+            x[lay.pt] = tm
+            consts["pref"] = tm.copy()
+            bad = (tm > self.gov_vmax + 1e-9) | (tm < self.gov_vmin - 1e-9)
+            if bad.any():
+                names = [self.gen_names[k] for k in gv[bad]]
+                raise CaseError(
+                    f"{self.case.path}: governors of {', '.join(names)}: dispatch outside the "
+                    "valve limits"
+                )
+        return x, consts
+
+    # ------------------------------------------------------------- algebraic
+    def internal_emf(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """E'd and E'q of every machine (constants where not a state)."""
+        lay = self.layout
+        eq1 = self.consts["eq1"].copy()
+        ed1 = self.consts["ed1"].copy()
+        eq1[self.two_axis] = x[lay.eq1]
+        ed1[self.has_ed1] = x[lay.ed1]
+        return ed1, eq1
+
+    def algebraic(self, x: np.ndarray, ns: NetworkState | None = None) -> dict[str, np.ndarray]:
+        """Solve the stator and network equations for a state.
+
+        Returns generator-bus voltages ``v`` (complex, network frame), currents ``i`` injected
+        into the network, and ``vd, vq, id, iq`` in each machine's dq frame.
+        """
+        ns = ns or self.net0
+        ng = self.ng
+        delta = x[self.layout.delta]
+        ed1, eq1 = self.internal_emf(x)
+        s, c = np.sin(delta), np.cos(delta)
+        # [Vd; Vq] = R [vr; vi],  R = [[s, -c], [c, s]];  same for currents.
+        # Stator: R V + Z R I = E',  Z = [[ra, -x'q], [x'd, ra]];  I = Yred V.
+        yr = ns.yred
+        g, b = yr.real, yr.imag
+        # Real form of Yred acting on [vr; vi]: ir = G vr - B vi; ii = B vr + G vi.
+        ra, xd1, xq1 = self.ra, self.xd1, self.xq1
+        # Z R rows: row d = [ra*s - xq1*c, -ra*c - xq1*s]; row q = [xd1*s + ra*c, -xd1*c + ra*s]
+        zr_dr = ra * s - xq1 * c
+        zr_di = -ra * c - xq1 * s
+        zr_qr = xd1 * s + ra * c
+        zr_qi = -xd1 * c + ra * s
+        m = np.empty((2 * ng, 2 * ng))
+        # d rows: s*vr - c*vi + zr_dr * ir + zr_di * ii
+        m[:ng, :ng] = zr_dr[:, None] * g + zr_di[:, None] * b
+        m[:ng, ng:] = -zr_dr[:, None] * b + zr_di[:, None] * g
+        m[ng:, :ng] = zr_qr[:, None] * g + zr_qi[:, None] * b
+        m[ng:, ng:] = -zr_qr[:, None] * b + zr_qi[:, None] * g
+        idx = np.arange(ng)
+        m[idx, idx] += s
+        m[idx, ng + idx] -= c
+        m[ng + idx, idx] += c
+        m[ng + idx, ng + idx] += s
+        sol = np.linalg.solve(m, np.r_[ed1, eq1])
+        v = sol[:ng] + 1j * sol[ng:]
+        i = yr @ v
+        rot = 1j * np.exp(-1j * delta)
+        vdq, idq = rot * v, rot * i
+        return {
+            "v": v,
+            "i": i,
+            "vd": vdq.real,
+            "vq": vdq.imag,
+            "id": idq.real,
+            "iq": idq.imag,
+            "ed1": ed1,
+            "eq1": eq1,
+        }
+
+    # ----------------------------------------------------------- derivatives
+    def f(
+        self,
+        x: np.ndarray,
+        u: np.ndarray | None = None,
+        ns: NetworkState | None = None,
+        alg: dict[str, np.ndarray] | None = None,
+        hold_at_limits: bool = True,
+    ) -> np.ndarray:
+        """State derivatives ``dx/dt``.
+
+        Parameters
+        ----------
+        x : ndarray
+            State vector (see :attr:`layout`).
+        u : ndarray, optional
+            ``[vref modulation of every generator; mechanical torque modulation of every
+            generator]`` (pu, system base); zero when omitted.
+        ns : NetworkState, optional
+            Network (faults, outages); the pre-disturbance network when omitted.
+        alg : dict, optional
+            Algebraic solution for ``x`` if already computed.
+        hold_at_limits : bool
+            Zero the derivative of a limited state (regulator output, valve position) that sits
+            at its limit and is pushed outwards (non-windup limiter). The implicit integrator
+            turns this off inside its Newton iterations and projects the states onto their
+            limits instead. Algebraic limits (PSS output) always apply.
+        """
+        ng = self.ng
+        lay = self.layout
+        if alg is None:
+            alg = self.algebraic(x, ns)
+        id_, iq = alg["id"], alg["iq"]
+        ed1, eq1 = alg["ed1"], alg["eq1"]
+        omega = x[lay.omega]
+        dw = omega - 1.0
+        c = self.consts
+        efd = c["efd"].copy()
+        efd[self.exc_gen] = x[lay.efd]
+        tm = c["tm"].copy()
+        vref_mod = np.zeros(ng) if u is None else u[:ng]
+        tm_mod = np.zeros(ng) if u is None else u[ng:]
+        dx = np.empty_like(x)
+        if len(self.gov_gen):
+            gv = self.gov_gen
+            pv, pt = x[lay.pv], x[lay.pt]
+            dpv = (c["pref"] - dw[gv] / self.gov_r - pv) / self.gov_t1
+            if hold_at_limits:
+                dpv = np.where((pv >= self.gov_vmax) & (dpv > 0), 0.0, dpv)
+                dpv = np.where((pv <= self.gov_vmin) & (dpv < 0), 0.0, dpv)
+            dx[lay.pv] = dpv
+            dx[lay.pt] = (pv - pt) / self.gov_t3
+            tm[gv] = pt + self.gov_t2 / self.gov_t3 * (pv - pt) - self.gov_dt * dw[gv]
+        tm = tm + tm_mod
+        te = ed1 * id_ + eq1 * iq + (self.xq1 - self.xd1) * id_ * iq
+        dx[lay.delta] = self.omega_b * dw
+        dx[lay.omega] = (tm - te - self.d * dw) / (2 * self.h)
+        ta = self.two_axis
+        dx[lay.eq1] = (-eq1[ta] - (self.xd[ta] - self.xd1[ta]) * id_[ta] + efd[ta]) / self.td01[ta]
+        qa = self.has_ed1
+        dx[lay.ed1] = (-ed1[qa] + (self.xq[qa] - self.xq1[qa]) * iq[qa]) / self.tq01[qa]
+        if len(self.exc_gen):
+            ex = self.exc_gen
+            vs = np.zeros(len(ex))
+            if len(self.pss_gen):
+                pg = self.pss_gen
+                xw, x1, x2 = x[lay.xw], x[lay.x1], x[lay.x2]
+                y1 = self.pss_k * dw[pg] - xw
+                dx[lay.xw] = y1 / self.pss_tw
+                y2 = x1 + self.pss_t1 / self.pss_t2 * (y1 - x1)
+                dx[lay.x1] = (y1 - x1) / self.pss_t2
+                y3 = x2 + self.pss_t3 / self.pss_t4 * (y2 - x2)
+                dx[lay.x2] = (y2 - x2) / self.pss_t4
+                y3 = np.clip(y3, self.pss_min, self.pss_max)
+                vs[self.pss_exc] = y3
+            e = x[lay.efd]
+            vr, rf = x[lay.vr], x[lay.rf]
+            vt = np.abs(alg["v"][ex])
+            vmeas = vt.copy()
+            if len(self.tr_exc):
+                vmeas[self.tr_exc] = x[lay.vm]
+                dx[lay.vm] = (vt[self.tr_exc] - x[lay.vm]) / self.tr[self.tr_exc]
+            se = self.ax * np.exp(self.bx * e)
+            dx[lay.efd] = (-(self.ke + se) * e + vr) / self.te
+            dvr = (
+                -vr
+                + self.ka * rf
+                - self.ka * self.kf / self.tf * e
+                + self.ka * (c["vref"] + vref_mod[ex] - vmeas + vs)
+            ) / self.ta
+            if hold_at_limits:
+                dvr = np.where((vr >= self.vrmax) & (dvr > 0), 0.0, dvr)
+                dvr = np.where((vr <= self.vrmin) & (dvr < 0), 0.0, dvr)
+            dx[lay.vr] = dvr
+            dx[lay.rf] = (-rf + self.kf / self.tf * e) / self.tf
+        return dx
+
+    def limited_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Indices, lower and upper limits of the states held by non-windup limiters."""
+        lay = self.layout
+        idx = np.r_[lay.vr, lay.pv].astype(int)
+        lo = np.r_[self.vrmin, self.gov_vmin]
+        hi = np.r_[self.vrmax, self.gov_vmax]
+        return idx, lo, hi
+
+    def network_residual(self, x: np.ndarray, ns: NetworkState | None = None) -> np.ndarray:
+        """Current mismatch ``Y V - I`` at every bus with the full (unreduced) network (pu).
+
+        An independent check of the reduction: the generators' stator currents injected at their
+        buses must balance the full admittance matrix times all bus voltages.
+        """
+        ns = ns or self.net0
+        alg = self.algebraic(x, ns)
+        v_all = ns.recover @ alg["v"]
+        ybus, _, _ = make_ybus(ns.net)
+        y = ybus + np.diag(ns.y_load + ns.y_fault)
+        inj = np.zeros(len(v_all), dtype=complex)
+        inj[ns.gen_rows] = alg["i"]
+        return np.asarray(y @ v_all - inj)
+
+    def stator_residual(self, x: np.ndarray, ns: NetworkState | None = None) -> np.ndarray:
+        """Stator equations evaluated at the algebraic solution (pu)."""
+        a = self.algebraic(x, ns)
+        r1 = a["ed1"] - a["vd"] - self.ra * a["id"] + self.xq1 * a["iq"]
+        r2 = a["eq1"] - a["vq"] - self.ra * a["iq"] - self.xd1 * a["id"]
+        return np.r_[r1, r2]
+
+    @property
+    def input_names(self) -> list[str]:
+        return [f"vref_{g}" for g in self.gen_names] + [f"tm_{g}" for g in self.gen_names]
+
+
+def build_model(case: Case, pf: PowerFlowResult | None = None) -> DynamicModel:
+    """Build the dynamic model of a case (solving its power flow if not given)."""
+    return DynamicModel(case, pf)
+
+
+__all__ = ["DynamicModel", "NetworkState", "StateLayout", "build_model"]

@@ -1,0 +1,461 @@
+"""Nonlinear time-domain simulation: implicit trapezoidal rule with Newton iterations.
+
+The trapezoidal rule is A-stable and has no numerical damping of the electromechanical modes,
+which is why transient-stability programs (PSS/E, PST, ANDES) use it. The Newton matrix
+``I - h/2 A`` is factorised once and reused across steps; it is refreshed after every event and
+whenever the iterations converge slowly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+
+from wadc.grid._events import BusFault, Event, LineFault, LineTrip, LoadStep, TorquePulse
+from wadc.grid._model import DynamicModel, NetworkState
+
+
+class SimulationDiverged(RuntimeError):
+    """Raised when the Newton iterations of a step fail; names the time, variable and event."""
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The system at one instant, as a synthetic PMU would see it.
+
+    Attributes
+    ----------
+    t : float
+        Simulation time (s).
+    v_bus : ndarray of complex
+        Voltage phasor of every bus (pu, network frame rotating at nominal frequency).
+    i_from : ndarray of complex
+        Current phasor of every branch at its from end, flowing into the branch (pu).
+    omega : ndarray
+        Rotor speed of every generator (pu).
+    delta : ndarray
+        Rotor angle of every generator (rad).
+    modulation : ndarray
+        Exciter voltage-reference modulation applied to every generator (pu).
+    """
+
+    t: float
+    v_bus: np.ndarray
+    i_from: np.ndarray
+    omega: np.ndarray
+    delta: np.ndarray
+    modulation: np.ndarray
+
+
+@dataclass
+class SimulationResult:
+    """Arrays with named channels: ``result["w_G5"]`` is G5's speed at every time in ``t``."""
+
+    t: np.ndarray
+    channels: dict[str, np.ndarray]
+    events: tuple[Event, ...] = ()
+    meta: dict[str, object] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.channels[name]
+        except KeyError:
+            raise KeyError(f"no channel {name!r}; channels are e.g. w_G1, P_16_17, Vm_16") from None
+
+    def names(self) -> list[str]:
+        return list(self.channels)
+
+
+class Simulation:
+    """Step-by-step nonlinear simulation of a :class:`DynamicModel`.
+
+    Parameters
+    ----------
+    model : DynamicModel
+        The model, initialised at its operating point.
+    events : iterable of Event
+        Disturbances.
+    dt : float
+        Fixed time step (s); 1/120 s by default (half a cycle at 60 Hz).
+    modulation_limit : float or mapping
+        Limit (pu) of the exciter voltage-reference modulation, one value for all or per
+        generator name; inputs are clipped to +-limit.
+    tol : float
+        Newton convergence tolerance on the state update (pu or rad).
+
+    Examples
+    --------
+    >>> sim = Simulation(model, [BusFault(16, 1.0, 1.0667)])  # doctest: +SKIP
+    >>> sim.advance(2.0); snap = sim.snapshot(); sim.set_modulation({"G3": 0.05})  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        model: DynamicModel,
+        events: Iterable[Event] = (),
+        dt: float = 1 / 120,
+        modulation_limit: float | Mapping[str, float] = 0.1,
+        tol: float = 1e-8,
+    ) -> None:
+        if not dt > 0:
+            raise ValueError(f"time step dt must be positive, got {dt}")
+        self.model = model
+        self.dt = float(dt)
+        self.tol = tol
+        self.events = tuple(events)
+        self._validate_events()
+        ng = model.ng
+        if isinstance(modulation_limit, Mapping):
+            self.mod_limit = np.array(
+                [float(modulation_limit.get(g, 0.0)) for g in model.gen_names]
+            )
+        else:
+            self.mod_limit = np.full(ng, float(modulation_limit))
+        self.t = 0.0
+        self.x = model.x0.copy()
+        self.u = np.zeros(2 * ng)
+        self._torque = np.zeros(ng)  # from torque-pulse events
+        self._ext_torque = np.zeros(ng)  # from set_torque
+        base = model.net0
+        self.ns = NetworkState(base.net, base.y_load.copy(), base.y_fault.copy(), base.gen_rows)
+        self._times = sorted({t for e in self.events for t in e.times()})
+        self._last_event: str = "none"
+        self._lu: tuple | None = None
+        self._jac: np.ndarray | None = None
+        self._jac_fresh = False
+        self._lim_idx, self._lim_lo, self._lim_hi = model.limited_states()
+        self._active = np.zeros(len(self._lim_idx), dtype=int)  # +1 at upper, -1 at lower limit
+        self._alg = model.algebraic(self.x, self.ns)
+        self._fx = model.f(self.x, self.u, self.ns, self._alg)
+        self.steps = 0
+        self.newton_iterations = 0
+        self.factorisations = 0
+        self._apply_events_at(0.0)
+
+    # ---------------------------------------------------------------- events
+    def _validate_events(self) -> None:
+        net = self.model.net0.net
+        for e in self.events:
+            if isinstance(e, BusFault | LoadStep):
+                if int(e.bus) not in net._index:
+                    raise ValueError(f"{type(e).__name__}: field bus: unknown bus {e.bus}")
+            elif isinstance(e, LineTrip | LineFault):
+                try:
+                    net.branch_index(e.from_bus, e.to_bus)
+                except KeyError:
+                    raise ValueError(
+                        f"{type(e).__name__}: no branch between buses {e.from_bus} and {e.to_bus}"
+                    ) from None
+            elif isinstance(e, TorquePulse) and e.generator not in self.model.gen_names:
+                raise ValueError(f"TorquePulse: field generator: unknown {e.generator!r}")
+
+    def _apply_events_at(self, t: float) -> None:
+        eps = 1e-9
+        changed = False
+        net = self.ns.net
+        for e in self.events:
+            if isinstance(e, BusFault | LineFault):
+                bus = e.bus if isinstance(e, BusFault) else e.from_bus
+                row = int(net.idx(bus)[0])
+                y = 1.0 / complex(e.r_pu, e.x_pu)
+                if abs(t - e.t_on) < eps:
+                    self.ns.y_fault[row] += y
+                    changed = True
+                if abs(t - e.t_clear) < eps:
+                    self.ns.y_fault[row] -= y
+                    if abs(self.ns.y_fault[row]) < 1e-6 * abs(y):
+                        self.ns.y_fault[row] = 0.0
+                    if isinstance(e, LineFault):
+                        k = net.branch_index(e.from_bus, e.to_bus)
+                        net = net.with_branch_status(k, False)
+                    changed = True
+            elif isinstance(e, LineTrip):
+                k = net.branch_index(e.from_bus, e.to_bus)
+                if abs(t - e.t) < eps:
+                    net = net.with_branch_status(k, False)
+                    changed = True
+                if e.t_reclose is not None and abs(t - e.t_reclose) < eps:
+                    net = net.with_branch_status(k, True)
+                    changed = True
+            elif isinstance(e, LoadStep) and abs(t - e.t) < eps:
+                row = int(net.idx(e.bus)[0])
+                self.ns.y_load[row] += complex(e.dp_mw, -e.dq_mvar) / net.base_mva
+                changed = True
+            elif isinstance(e, TorquePulse):
+                k = self.model.gen_names.index(e.generator)
+                if abs(t - e.t_on) < eps:
+                    self._torque[k] += e.magnitude_pu
+                    changed = True
+                if abs(t - (e.t_on + e.duration)) < eps:
+                    self._torque[k] -= e.magnitude_pu
+                    changed = True
+            else:
+                continue
+            if changed and self._last_event != repr(e):
+                self._last_event = f"{type(e).__name__} at t={t:g} s"
+        if changed:
+            self.ns.net = net
+            self.ns.update()
+            self._lu, self._jac = None, None
+            self._refresh()
+
+    def _refresh(self) -> None:
+        self.u[self.model.ng :] = self._torque + self._ext_torque
+        self._alg = self.model.algebraic(self.x, self.ns)
+        self._fx = self.model.f(self.x, self.u, self.ns, self._alg)
+
+    # ---------------------------------------------------------------- inputs
+    def set_modulation(self, values: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        """Set the exciter voltage-reference modulation (pu), clipped to the limits.
+
+        Parameters
+        ----------
+        values : mapping of generator name to value, or a sequence of one value per generator
+            Generators not named keep zero modulation. Non-finite values are treated as zero.
+
+        Returns
+        -------
+        ndarray
+            The modulation applied to every generator after clipping.
+        """
+        ng = self.model.ng
+        mod = np.zeros(ng)
+        if isinstance(values, Mapping):
+            for name, val in values.items():
+                try:
+                    k = self.model.gen_names.index(name)
+                except ValueError:
+                    raise KeyError(f"unknown generator {name!r}") from None
+                mod[k] = float(val)
+        else:
+            mod[:] = np.asarray(values, dtype=float)
+        mod = np.where(np.isfinite(mod), mod, 0.0)
+        mod = np.clip(mod, -self.mod_limit, self.mod_limit)
+        if not np.array_equal(mod, self.u[:ng]):
+            self.u[:ng] = mod
+            self._refresh()
+        return mod
+
+    def set_torque(self, values: Mapping[str, float]) -> None:
+        """Set an external mechanical-torque modulation (pu, system base) per generator."""
+        ext = np.zeros(self.model.ng)
+        for name, val in values.items():
+            ext[self.model.gen_names.index(name)] = float(val)
+        self._ext_torque = ext
+        self._refresh()
+
+    # ------------------------------------------------------------- stepping
+    def _jacobian(self) -> np.ndarray:
+        """Finite-difference state Jacobian at the current point."""
+        m, x, n = self.model, self.x, len(self.x)
+        h = 1e-7 * np.maximum(1.0, np.abs(x))
+        jac = np.empty((n, n))
+        f0 = m.f(x, self.u, self.ns, hold_at_limits=False)
+        for k in range(n):
+            xp = x.copy()
+            xp[k] += h[k]
+            jac[:, k] = (m.f(xp, self.u, self.ns, hold_at_limits=False) - f0) / h[k]
+        return jac
+
+    def _factorise(self, h: float) -> None:
+        if self._jac is None:
+            self._jac = self._jacobian()
+        mat = np.eye(len(self.x)) - 0.5 * h * self._jac
+        rows = self._lim_idx[self._active != 0]
+        mat[rows] = 0.0
+        mat[rows, rows] = 1.0  # a state held at its limit: x_i = limit
+        self._lu = (sla.lu_factor(mat), h)
+        self.factorisations += 1
+
+    def _step(self, h: float) -> None:
+        """One trapezoidal step with an active set for the limited states (non-windup limits).
+
+        A limited state at its limit and pushed outwards by the unconstrained trapezoidal update
+        is held there (its Newton row is replaced by ``x_i = limit``); it is released as soon as
+        the update would bring it back inside.
+        """
+        m = self.model
+        x0, f0 = self.x, self._fx
+        rhs0 = x0 + 0.5 * h * f0
+        idx, lo, hi = self._lim_idx, self._lim_lo, self._lim_hi
+        dx = np.zeros_like(x0)
+        for _attempt in range(6):
+            if self._lu is None or abs(self._lu[1] - h) > 1e-9 * h:
+                self._factorise(h)
+            lu = self._lu[0]
+            active = self._active
+            held = idx[active != 0]
+            bound = np.where(active > 0, hi, lo)[active != 0]
+            x = x0 + h * f0  # explicit predictor
+            x[held] = bound
+            converged = False
+            for it in range(10):
+                fx = m.f(x, self.u, self.ns, hold_at_limits=False)
+                g = x - rhs0 - 0.5 * h * fx
+                g[held] = x[held] - bound
+                dx = sla.lu_solve(lu, -g)
+                x = x + dx
+                self.newton_iterations += 1
+                err = np.max(np.abs(dx))
+                if not np.isfinite(err):
+                    break
+                if err < self.tol:
+                    converged = it < 9
+                    break
+            if not converged:
+                if self._jac_fresh:
+                    break
+                self._jac, self._lu, self._jac_fresh = None, None, True
+                continue
+            # Update the active set: hold states that went outside, release those pulled back.
+            free_target = rhs0[idx] + 0.5 * h * fx[idx]
+            new = np.zeros_like(active)
+            new[(x[idx] > hi) | ((active > 0) & (free_target > hi))] = 1
+            new[(x[idx] < lo) | ((active < 0) & (free_target < lo))] = -1
+            if np.array_equal(new, active):
+                self.x = x
+                self._alg = m.algebraic(x, self.ns)
+                self._fx = m.f(x, self.u, self.ns, self._alg)
+                self._jac_fresh = False
+                if it >= 5:
+                    self._jac, self._lu = None, None  # slow convergence: refresh next step
+                return
+            self._active = new
+            self._lu = None
+        worst = int(np.nanargmax(np.abs(dx))) if np.any(np.isfinite(dx)) else 0
+        raise SimulationDiverged(
+            f"simulation diverged at t = {self.t + h:.4f} s: Newton iterations did not converge; "
+            f"largest update in state {m.layout.names[worst]}; last event: {self._last_event}"
+        )
+
+    def advance(self, t_end: float) -> None:
+        """Integrate up to ``t_end`` (s), stepping exactly onto event times."""
+        eps = 1e-9
+        while self.t < t_end - eps:
+            grid_next = (np.floor(self.t / self.dt + 1e-6) + 1) * self.dt
+            target = min(grid_next, t_end)
+            nxt = [te for te in self._times if self.t + eps < te < target - eps]
+            if nxt:
+                target = nxt[0]
+            self._step(target - self.t)
+            self.t = target
+            self.steps += 1
+            if any(abs(self.t - te) < eps for te in self._times):
+                self._apply_events_at(self.t)
+
+    # ----------------------------------------------------------- measuring
+    def snapshot(self) -> Snapshot:
+        """Phasors and rotor quantities at the current time."""
+        ns, alg, lay = self.ns, self._alg, self.model.layout
+        v_all = ns.recover @ alg["v"]
+        return Snapshot(
+            t=self.t,
+            v_bus=v_all,
+            i_from=ns.yf @ v_all,
+            omega=self.x[lay.omega].copy(),
+            delta=self.x[lay.delta].copy(),
+            modulation=self.u[: self.model.ng].copy(),
+        )
+
+
+def channel_names(model: DynamicModel) -> list[str]:
+    """Names of the channels recorded by :func:`simulate`, in order."""
+    g = model.gen_names
+    net = model.net0.net
+    br = net.branch_names()
+    return (
+        [f"delta_{n}" for n in g]
+        + [f"w_{n}" for n in g]
+        + [f"pe_{n}" for n in g]
+        + [f"efd_{n}" for n in g]
+        + [f"vref_mod_{n}" for n in g]
+        + [f"Vm_{b}" for b in net.bus]
+        + [f"Va_{b}" for b in net.bus]
+        + [f"P_{b}" for b in br]
+        + [f"Q_{b}" for b in br]
+        + [f"I_{b}" for b in br]
+    )
+
+
+def record_row(sim: Simulation) -> np.ndarray:
+    """One row of channel values (see :func:`channel_names`)."""
+    m, lay = sim.model, sim.model.layout
+    snap = sim.snapshot()
+    net = sim.ns.net
+    alg = sim._alg
+    pe = (alg["v"] * np.conj(alg["i"])).real
+    efd = m.consts["efd"].copy()
+    efd[m.exc_gen] = sim.x[lay.efd]
+    s_f = snap.v_bus[net.fi] * np.conj(snap.i_from)
+    return np.concatenate(
+        [
+            snap.delta,
+            snap.omega,
+            pe,
+            efd,
+            snap.modulation,
+            np.abs(snap.v_bus),
+            np.angle(snap.v_bus),
+            s_f.real,
+            s_f.imag,
+            np.abs(snap.i_from),
+        ]
+    )
+
+
+def simulate(
+    model: DynamicModel,
+    t_end: float,
+    events: Iterable[Event] = (),
+    dt: float = 1 / 120,
+    modulation: Mapping[str, float] | None = None,
+    record_every: int = 1,
+    modulation_limit: float | Mapping[str, float] = 0.1,
+) -> SimulationResult:
+    """Batch simulation of a scenario.
+
+    Parameters
+    ----------
+    model : DynamicModel
+    t_end : float
+        End time (s).
+    events : iterable of Event
+    dt : float
+        Time step (s).
+    modulation : mapping, optional
+        Constant exciter voltage-reference modulation per generator (pu) from t = 0.
+    record_every : int
+        Record every n-th step.
+
+    Returns
+    -------
+    SimulationResult
+        Channels named as in :func:`channel_names` (pu, rad, system base).
+    """
+    sim = Simulation(model, events, dt, modulation_limit=modulation_limit)
+    if modulation:
+        sim.set_modulation(modulation)
+    n_steps = int(round(t_end / dt))
+    rows = [record_row(sim)]
+    times = [0.0]
+    for k in range(1, n_steps + 1):
+        sim.advance(k * dt)
+        if k % record_every == 0 or k == n_steps:
+            rows.append(record_row(sim))
+            times.append(sim.t)
+    data = np.array(rows)
+    names = channel_names(model)
+    return SimulationResult(
+        t=np.array(times),
+        channels={n: data[:, j] for j, n in enumerate(names)},
+        events=tuple(sim.events),
+        meta={
+            "dt": dt,
+            "steps": sim.steps,
+            "newton_iterations": sim.newton_iterations,
+            "factorisations": sim.factorisations,
+        },
+    )
