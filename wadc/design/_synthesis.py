@@ -1,0 +1,764 @@
+"""Mixed H2/H-infinity output-feedback synthesis with regional pole placement, by LMIs.
+
+The generalized plant is partitioned as in MATLAB's ``hinfmix``::
+
+    dx/dt = A x  + B1 w  + B2 u
+    z_inf = C1 x + D11 w + D12 u
+    z_2   = C2 x + D21 w + D22 u
+    y     = Cy x + Dy1 w            (Dyu = 0)
+
+and the full-order controller ``u = K y`` is found from the multiobjective LMIs of Scherer,
+Gahinet & Chilali (1997) with one common Lyapunov matrix for all objectives, after the change
+of variables ``(X, Y, A_hat, B_hat, C_hat, D_hat)``::
+
+    minimise  a gamma^2 + b nu^2
+    s.t.      [[X, I], [I, Y]] > 0
+              H-inf:  [[sym(Acal), Bcal, C1cal^T], [*, -I, D1cal^T], [*, *, -gamma^2 I]] < 0
+              H2:     [[sym(Acal), Bcal], [*, -I]] < 0,  [[Q, C2cal], [*, [[X, I], [I, Y]]]] > 0,
+                      trace(Q) < nu^2,  D21 + D22 D_hat Dy1 = 0
+              region: kron(L, [[X, I], [I, Y]]) + kron(M, Acal) + kron(M^T, Acal^T) < 0
+
+with ``Acal = [[A X + B2 C_hat, A + B2 D_hat Cy], [A_hat, Y A + B_hat Cy]]``,
+``Bcal = [[B1 + B2 D_hat Dy1], [Y B1 + B_hat Dy1]]``,
+``Ccal = [Cz X + Dzu C_hat, Cz + Dzu D_hat Cy]``. The controller is rebuilt from
+``M N^T = I - X Y``. Because the Lyapunov matrix is shared, the LMI bounds gamma and nu are upper
+bounds on the achieved closed-loop norms; both are re-computed after the reconstruction.
+
+References
+----------
+.. [1] C. Scherer, P. Gahinet and M. Chilali, "Multiobjective output-feedback control via LMI
+   optimization", IEEE Trans. Automatic Control, 42(7):896-911, 1997.
+.. [2] M. Chilali and P. Gahinet, "H-infinity design with pole placement constraints: an LMI
+   approach", IEEE Trans. Automatic Control, 41(3):358-367, 1996.
+.. [3] P. Gahinet and P. Apkarian, "A linear matrix inequality approach to H-infinity control",
+   Int. J. Robust and Nonlinear Control, 4:421-448, 1994.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import control
+import cvxpy as cp
+import numpy as np
+import scipy.linalg as sla
+
+from ._norms import h2_norm, hinf_norm, is_stable
+from ._regions import LmiRegion, region_margin
+
+__all__ = [
+    "SynthesisInfeasible",
+    "SynthesisVerificationWarning",
+    "SynthesisResult",
+    "hinfmix",
+    "hinfsyn_lmi",
+    "h2syn_lmi",
+    "closed_loop",
+]
+
+#: Margin (after scaling) that turns the strict LMIs into non-strict ones.
+_EPS = 1e-7
+#: Relative tolerance on "achieved norm <= LMI bound" in the re-verification.
+_VERIFY_RTOL = 1e-6
+_OK = ("optimal", "optimal_inaccurate")
+
+
+class SynthesisInfeasible(RuntimeError):
+    """The LMI specification is infeasible.
+
+    Attributes
+    ----------
+    failing : tuple of str
+        Names of the smallest constraint sets found infeasible (each entry is one set, e.g.
+        ``"region 'damping > 0.15'"`` or ``"H-inf (gamma <= 0.5) + H2 (nu <= 0.1)"``).
+    status : str
+        Solver status of the full problem.
+    """
+
+    def __init__(self, message: str, failing: tuple[str, ...] = (), status: str = "") -> None:
+        super().__init__(message)
+        self.failing = failing
+        self.status = status
+
+
+class SynthesisVerificationWarning(UserWarning):
+    """The reconstructed controller fails a re-verification check (see ``result.checks``)."""
+
+
+@dataclass(frozen=True)
+class SynthesisResult:
+    """Outcome of :func:`hinfmix`.
+
+    Attributes
+    ----------
+    controller : control.StateSpace
+        Full-order controller ``u = K y`` (inputs y, outputs u), same order as the plant.
+    closed_loop : control.StateSpace
+        Closed loop from ``w`` to ``[z_inf; z_2]``.
+    gamma, nu : float
+        LMI bounds on the closed-loop H-inf norm (``w -> z_inf``) and H2 norm (``w -> z_2``)
+        of the returned design (after the back-off); ``nan`` for an absent channel.
+    gamma_opt, nu_opt : float
+        LMI bounds at the optimum of the first solve (before the back-off).
+    hinf_achieved, h2_achieved : float
+        Closed-loop norms computed afterwards with :func:`hinf_norm` / :func:`h2_norm`
+        (``nan`` for an absent channel, ``inf`` if the loop is unstable).
+    poles : numpy.ndarray
+        Closed-loop eigenvalues (1/s).
+    region_margins : dict of str to float
+        For each region, the largest eigenvalue of its characteristic function over the
+        closed-loop poles (negative: all poles inside).
+    cond_I_minus_XY : float
+        2-norm condition number of ``I - X Y`` used in the reconstruction.
+    cond_I_minus_XY_opt : float
+        The same at the first-solve optimum (before the back-off).
+    checks : dict of str to bool
+        Re-verification results: ``"stable"``, ``"region <name>"``, ``"hinf <= gamma"``,
+        ``"h2 <= nu"``.
+    verified : bool
+        All checks passed.
+    status : str
+        Solver status of the solve whose solution was used.
+    solve_time : float
+        Wall-clock time of all solves (s).
+    iterations : int
+        Interior-point iterations summed over the solves (0 if unknown).
+    """
+
+    controller: control.StateSpace
+    closed_loop: control.StateSpace
+    gamma: float
+    nu: float
+    gamma_opt: float
+    nu_opt: float
+    hinf_achieved: float
+    h2_achieved: float
+    poles: np.ndarray
+    region_margins: dict[str, float]
+    cond_I_minus_XY: float
+    cond_I_minus_XY_opt: float
+    checks: dict[str, bool]
+    verified: bool
+    status: str
+    solve_time: float
+    iterations: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class _Plant:
+    A: np.ndarray
+    B1: np.ndarray
+    B2: np.ndarray
+    C1: np.ndarray
+    C2: np.ndarray
+    Cy: np.ndarray
+    D11: np.ndarray
+    D12: np.ndarray
+    D21: np.ndarray
+    D22: np.ndarray
+    Dy1: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.A.shape[0]
+
+
+def _partition(plant: control.StateSpace, n_zinf: int, n_z2: int, n_y: int, n_u: int) -> _Plant:
+    if not isinstance(plant, control.StateSpace):
+        raise TypeError("plant must be a control.StateSpace")
+    if control.isdtime(plant, strict=True):
+        raise NotImplementedError("hinfmix handles continuous-time plants only")
+    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (plant.A, plant.B, plant.C, plant.D))
+    n = A.shape[0]
+    if plant.noutputs != n_zinf + n_z2 + n_y:
+        raise ValueError(
+            f"plant has {plant.noutputs} outputs but n_zinf + n_z2 + n_y = {n_zinf + n_z2 + n_y}"
+        )
+    n_w = plant.ninputs - n_u
+    if n_w < 1 or n_u < 1 or n_y < 1:
+        raise ValueError(f"need n_w >= 1, n_u >= 1, n_y >= 1 (got {n_w}, {n_u}, {n_y})")
+    if n_zinf + n_z2 == 0:
+        raise ValueError("no performance output: n_zinf + n_z2 must be positive")
+    B = B.reshape(n, -1)
+    C = C.reshape(-1, n)
+    rz, r2 = slice(0, n_zinf), slice(n_zinf, n_zinf + n_z2)
+    ry = slice(n_zinf + n_z2, n_zinf + n_z2 + n_y)
+    cw, cu = slice(0, n_w), slice(n_w, n_w + n_u)
+    p = _Plant(
+        A=A,
+        B1=B[:, cw],
+        B2=B[:, cu],
+        C1=C[rz],
+        C2=C[r2],
+        Cy=C[ry],
+        D11=D[rz, cw],
+        D12=D[rz, cu],
+        D21=D[r2, cw],
+        D22=D[r2, cu],
+        Dy1=D[ry, cw],
+    )
+    if np.any(D[ry, cu] != 0.0):
+        raise ValueError("D_yu (y <- u feedthrough) must be zero")
+    if n_z2 and np.any(p.D21 != 0.0):
+        raise ValueError(
+            "D_2w (z_2 <- w feedthrough) must be zero for a finite closed-loop H2 norm"
+        )
+    return p
+
+
+def _pow2(x: np.ndarray) -> np.ndarray:
+    """Round positive scale factors to powers of two (exact scaling)."""
+    return np.exp2(np.round(np.log2(x)))
+
+
+def _scale(p: _Plant) -> tuple[_Plant, np.ndarray, np.ndarray, np.ndarray]:
+    """Scale states (similarity), u and y (free signals); w and z are left alone.
+
+    Returns the scaled plant and the diagonal scalings ``x = Tx xs``, ``u = Tu us``,
+    ``ys = Ty^-1 y``.
+    """
+    n = p.n
+    Bfull = np.hstack([p.B1, p.B2])
+    Cfull = np.vstack([p.C1, p.C2, p.Cy])
+    big = np.block([[p.A, Bfull], [Cfull, np.zeros((Cfull.shape[0], Bfull.shape[1]))]])
+    try:
+        _, (sc, _) = sla.matrix_balance(big, permute=False, separate=True)
+        tx = _pow2(np.asarray(sc[:n], float))
+    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - defensive
+        tx = np.ones(n)
+    Tx = np.diag(tx)
+    Txi = np.diag(1.0 / tx)
+    A = Txi @ p.A @ Tx
+    B1, B2 = Txi @ p.B1, Txi @ p.B2
+    C1, C2, Cy = p.C1 @ Tx, p.C2 @ Tx, p.Cy @ Tx
+    # Unit-norm columns of B2 and rows of Cy (controller signals carry no norm).
+    bn = np.linalg.norm(np.vstack([B2, p.D12, p.D22]), axis=0)
+    tu = _pow2(1.0 / np.where(bn > 0, bn, 1.0))
+    cn = np.linalg.norm(np.hstack([Cy, p.Dy1]), axis=1)
+    ty = _pow2(np.where(cn > 0, cn, 1.0))
+    Tu, Tyi = np.diag(tu), np.diag(1.0 / ty)
+    ps = _Plant(
+        A=A,
+        B1=B1,
+        B2=B2 @ Tu,
+        C1=C1,
+        C2=C2,
+        Cy=Tyi @ Cy,
+        D11=p.D11,
+        D12=p.D12 @ Tu,
+        D21=p.D21,
+        D22=p.D22 @ Tu,
+        Dy1=Tyi @ p.Dy1,
+    )
+    return ps, Tx, Tu, np.diag(ty)
+
+
+def _sym(E: cp.Expression) -> cp.Expression:
+    return 0.5 * (E + E.T)
+
+
+class _Lmis:
+    """Decision variables and constraint groups of the SGC97 change of variables."""
+
+    def __init__(self, p: _Plant, n_zinf: int, n_z2: int) -> None:
+        n, nu, ny = p.n, p.B2.shape[1], p.Cy.shape[0]
+        self.p = p
+        self.X = cp.Variable((n, n), symmetric=True, name="X")
+        self.Y = cp.Variable((n, n), symmetric=True, name="Y")
+        self.Ah = cp.Variable((n, n), name="A_hat")
+        self.Bh = cp.Variable((n, ny), name="B_hat")
+        self.Ch = cp.Variable((nu, n), name="C_hat")
+        self.Dh = cp.Variable((nu, ny), name="D_hat")
+        self.g = cp.Variable(nonneg=True, name="gamma2") if n_zinf else None
+        self.s = cp.Variable(nonneg=True, name="nu2") if n_z2 else None
+        self.Q = cp.Variable((n_z2, n_z2), symmetric=True, name="Q") if n_z2 else None
+        X, Y, Ah, Bh, Ch, Dh = self.X, self.Y, self.Ah, self.Bh, self.Ch, self.Dh
+        A, B1, B2, Cy, Dy1 = p.A, p.B1, p.B2, p.Cy, p.Dy1
+        In = np.eye(n)
+        self.P = cp.bmat([[X, In], [In, Y]])
+        self.Acal = cp.bmat([[A @ X + B2 @ Ch, A + B2 @ Dh @ Cy], [Ah, Y @ A + Bh @ Cy]])
+        self.Bcal = cp.vstack([B1 + B2 @ Dh @ Dy1, Y @ B1 + Bh @ Dy1])
+
+    def ccal(self, Cz: np.ndarray, Dzu: np.ndarray) -> cp.Expression:
+        return cp.hstack([Cz @ self.X + Dzu @ self.Ch, Cz + Dzu @ self.Dh @ self.p.Cy])
+
+    def base(self) -> list[cp.Constraint]:
+        """[[X, I], [I, Y]] > 0 (the Lyapunov matrix is positive definite)."""
+        return [_sym(self.P) >> _EPS * np.eye(2 * self.p.n)]
+
+    def lyapunov(self) -> list[cp.Constraint]:
+        """Closed-loop stability alone: sym(Acal) < 0."""
+        n2 = 2 * self.p.n
+        return [_sym(self.Acal + self.Acal.T) << -_EPS * np.eye(n2)]
+
+    def hinf(self, gamma2_max: float | None) -> list[cp.Constraint]:
+        p = self.p
+        nz, nw = p.C1.shape[0], p.B1.shape[1]
+        C = self.ccal(p.C1, p.D12)
+        Dcl = p.D11 + p.D12 @ self.Dh @ p.Dy1
+        M = cp.bmat(
+            [
+                [self.Acal + self.Acal.T, self.Bcal, C.T],
+                [self.Bcal.T, -np.eye(nw), Dcl.T],
+                [C, Dcl, -self.g * np.eye(nz)],
+            ]
+        )
+        cons = [_sym(M) << -_EPS * np.eye(M.shape[0])]
+        if gamma2_max is not None:
+            cons.append(self.g <= gamma2_max)
+        return cons
+
+    def h2(self, nu2_max: float | None) -> list[cp.Constraint]:
+        p = self.p
+        nw = p.B1.shape[1]
+        M1 = cp.bmat([[self.Acal + self.Acal.T, self.Bcal], [self.Bcal.T, -np.eye(nw)]])
+        C = self.ccal(p.C2, p.D22)
+        M2 = cp.bmat([[self.Q, C], [C.T, self.P]])
+        cons = [
+            _sym(M1) << -_EPS * np.eye(M1.shape[0]),
+            _sym(M2) >> _EPS * np.eye(M2.shape[0]),
+            cp.trace(self.Q) <= self.s,
+        ]
+        if np.any(p.D22 != 0.0) and np.any(p.Dy1 != 0.0):
+            cons.append(p.D22 @ self.Dh @ p.Dy1 == 0)
+        if nu2_max is not None:
+            cons.append(self.s <= nu2_max)
+        return cons
+
+    def region(self, reg: LmiRegion) -> list[cp.Constraint]:
+        d = reg.order
+        blocks = [
+            [
+                reg.L[i, j] * self.P + reg.M[i, j] * self.Acal + reg.M[j, i] * self.Acal.T
+                for j in range(d)
+            ]
+            for i in range(d)
+        ]
+        M = cp.bmat(blocks)
+        return [_sym(M) << -_EPS * np.eye(M.shape[0])]
+
+
+def _centring_problem(
+    lm1: _Lmis, lm2: _Lmis, cons2: list[cp.Constraint], rho_factor: float = 10.0
+) -> tuple[cp.Problem, cp.Variable]:
+    """Back-off objective: maximise ``t`` with ``[[X, t I], [t I, Y]] >= 0``, ``X, Y <= rho I``.
+
+    ``[[X, t I], [t I, Y]] >= 0`` is ``X >= t^2 Y^-1``: it pushes ``X - Y^-1`` (hence
+    ``I - X Y = -(X - Y^-1) Y``) away from singularity, while the bound ``rho`` (a multiple of
+    the first-stage ``||X||, ||Y||``) keeps the variables from growing without limit.
+    """
+    n = lm2.p.n
+    In = np.eye(n)
+    rho = rho_factor * max(np.linalg.norm(lm1.X.value, 2), np.linalg.norm(lm1.Y.value, 2), 1.0)
+    t = cp.Variable(name="t")
+    cons = cons2 + [
+        _sym(cp.bmat([[lm2.X, t * In], [t * In, lm2.Y]])) >> 0,
+        lm2.X << rho * In,
+        lm2.Y << rho * In,
+    ]
+    return cp.Problem(cp.Maximize(t), cons), t
+
+
+def _solve(prob: cp.Problem, solver: str, opts: dict) -> tuple[str, float, int]:
+    t0 = time.perf_counter()
+    try:
+        prob.solve(solver=solver, **opts)
+        status = str(prob.status)
+    except cp.SolverError as exc:
+        status = f"solver_error: {exc}"
+    dt = time.perf_counter() - t0
+    it = 0
+    stats = getattr(prob, "solver_stats", None)
+    if stats is not None and stats.num_iters is not None:
+        it = int(stats.num_iters)
+    return status, dt, it
+
+
+def _reconstruct(lm: _Lmis) -> tuple[np.ndarray, ...]:
+    """Controller (Ak, Bk, Ck, Dk) from the LMI variables; also returns cond(I - XY)."""
+    p = lm.p
+    X, Y = lm.X.value, lm.Y.value
+    X, Y = 0.5 * (X + X.T), 0.5 * (Y + Y.T)
+    Ah, Bh, Ch, Dh = lm.Ah.value, lm.Bh.value, lm.Ch.value, lm.Dh.value
+    n = p.n
+    E = np.eye(n) - X @ Y
+    U, sv, Vt = np.linalg.svd(E)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    r = np.sqrt(sv)
+    Mm = U * r  # M = U sqrt(S)
+    Nm = Vt.T * r  # N = V sqrt(S), so M N^T = U S V^T = I - X Y
+    Dk = Dh
+    # Ck M^T = Ch - Dk Cy X ;  N Bk = Bh - Y B2 Dk
+    Ck = np.linalg.solve(Mm, (Ch - Dk @ p.Cy @ X).T).T
+    Bk = np.linalg.solve(Nm, Bh - Y @ p.B2 @ Dk)
+    rhs = Ah - Nm @ Bk @ p.Cy @ X - Y @ p.B2 @ Ck @ Mm.T - Y @ (p.A + p.B2 @ Dk @ p.Cy) @ X
+    Ak = np.linalg.solve(Nm, np.linalg.solve(Mm, rhs.T).T)
+    return Ak, Bk, Ck, Dk, cond
+
+
+def closed_loop(
+    plant: control.StateSpace, controller: control.StateSpace, n_y: int, n_u: int
+) -> control.StateSpace:
+    """Closed loop of a generalized plant with ``u = K y`` (``D_yu`` must be zero).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        Outputs ``[z; y]`` (``y`` the last ``n_y``), inputs ``[w; u]`` (``u`` the last ``n_u``).
+    controller : control.StateSpace
+        ``n_y`` inputs, ``n_u`` outputs.
+    n_y, n_u : int
+        Number of measurements and of control inputs.
+
+    Returns
+    -------
+    control.StateSpace
+        From ``w`` to ``z``, states ``[x; x_K]``.
+    """
+    A, B, C, D = (np.atleast_2d(np.asarray(m, float)) for m in (plant.A, plant.B, plant.C, plant.D))
+    n = A.shape[0]
+    B, C = B.reshape(n, -1), C.reshape(-1, n)
+    nz, nw = C.shape[0] - n_y, B.shape[1] - n_u
+    B1, B2, Cz, Cy = B[:, :nw], B[:, nw:], C[:nz], C[nz:]
+    Dzw, Dzu, Dyw, Dyu = D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], D[nz:, nw:]
+    if np.any(Dyu != 0.0):
+        raise ValueError("D_yu must be zero")
+    nk = controller.nstates
+    Ak = np.asarray(controller.A, float).reshape(nk, nk)
+    Bk = np.asarray(controller.B, float).reshape(nk, n_y)
+    Ck = np.asarray(controller.C, float).reshape(n_u, nk)
+    Dk = np.asarray(controller.D, float).reshape(n_u, n_y)
+    Acl = np.block([[A + B2 @ Dk @ Cy, B2 @ Ck], [Bk @ Cy, Ak]])
+    Bcl = np.vstack([B1 + B2 @ Dk @ Dyw, Bk @ Dyw])
+    Ccl = np.hstack([Cz + Dzu @ Dk @ Cy, Dzu @ Ck])
+    Dcl = Dzw + Dzu @ Dk @ Dyw
+    return control.ss(Acl, Bcl, Ccl, Dcl)
+
+
+def _diagnose(
+    ps: _Plant,
+    n_zinf: int,
+    n_z2: int,
+    regions: Sequence[LmiRegion],
+    gamma2_max: float | None,
+    nu2_max: float | None,
+    solver: str,
+    opts: dict,
+) -> tuple[str, ...]:
+    """Names of the smallest infeasible constraint sets (singletons, then pairs, ...)."""
+    groups: list[tuple[str, object]] = []
+    for reg in regions:
+        groups.append((f"region '{reg.name}'", reg))
+    if n_zinf:
+        label = "H-inf" if gamma2_max is None else f"H-inf (gamma <= {math.sqrt(gamma2_max):.6g})"
+        groups.append((label, "hinf"))
+    if n_z2:
+        label = "H2" if nu2_max is None else f"H2 (nu <= {math.sqrt(nu2_max):.6g})"
+        groups.append((label, "h2"))
+
+    def feasible(subset) -> bool:
+        lm = _Lmis(ps, n_zinf, n_z2)
+        cons = lm.base()
+        for _, g in subset:
+            if g == "hinf":
+                cons += lm.hinf(gamma2_max)
+            elif g == "h2":
+                cons += lm.h2(nu2_max)
+            else:
+                cons += lm.region(g)
+        if not any(g in ("hinf", "h2") for _, g in subset):
+            cons += lm.lyapunov()
+        status, _, _ = _solve(cp.Problem(cp.Minimize(0), cons), solver, opts)
+        return status in _OK
+
+    if not feasible([]):
+        return ("closed-loop stability (the plant is not stabilizable/detectable from u, y)",)
+    for k in range(1, len(groups) + 1):
+        bad = [
+            " + ".join(name for name, _ in sub)
+            for sub in itertools.combinations(groups, k)
+            if not feasible(sub)
+        ]
+        if bad:
+            return tuple(bad)
+    return ("all constraint sets together (common Lyapunov matrix)",)
+
+
+def hinfmix(
+    plant: control.StateSpace,
+    n_zinf: int,
+    n_z2: int,
+    n_y: int,
+    n_u: int,
+    *,
+    regions: Sequence[LmiRegion] = (),
+    objective: tuple[float, float] = (1.0, 1.0),
+    gamma_max: float | None = None,
+    nu_max: float | None = None,
+    backoff: float = 0.01,
+    solver: str = "CLARABEL",
+    solver_options: dict | None = None,
+    scale: bool = True,
+    warn: bool = True,
+) -> SynthesisResult:
+    """Mixed H2/H-infinity output feedback with regional pole placement (LMI, like ``hinfmix``).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        Continuous-time generalized plant with outputs ``[z_inf; z_2; y]`` and inputs
+        ``[w; u]``. ``D_yu`` must be zero; ``D_2w`` must be zero when ``n_z2 > 0``.
+    n_zinf, n_z2, n_y : int
+        Number of H-infinity performance outputs, H2 performance outputs and measurements
+        (``n_zinf = 0``: pure H2; ``n_z2 = 0``: pure H-infinity).
+    n_u : int
+        Number of control inputs (the last inputs of ``plant``).
+    regions : sequence of LmiRegion, optional
+        Closed-loop poles must lie in the intersection of these regions (see
+        :mod:`wadc.design._regions`). Empty: plain asymptotic stability.
+    objective : (float, float), optional
+        Weights ``(a, b)``: minimise ``a gamma^2 + b nu^2``. A channel with zero weight must
+        have a hard bound.
+    gamma_max, nu_max : float, optional
+        Hard bounds ``gamma <= gamma_max`` and ``nu <= nu_max``.
+    backoff : float, optional
+        Relative back-off from the optimum. If positive, the problem is re-solved with
+        ``gamma <= (1 + backoff) gamma_opt`` and ``nu <= (1 + backoff) nu_opt`` while
+        maximising the separation ``[[X, t I], [t I, Y]] >= 0`` with ``X, Y`` bounded (which
+        keeps ``I - X Y`` well conditioned and the controller poles at the plant's time scale).
+        Zero returns the optimum itself.
+    solver : str, optional
+        cvxpy solver name. Only Clarabel has been validated; SCS answers fail verification.
+    solver_options : dict, optional
+        Extra keyword arguments for ``cvxpy.Problem.solve``.
+    scale : bool, optional
+        Scale states, ``u`` and ``y`` before the solve (recommended).
+    warn : bool, optional
+        Emit :class:`SynthesisVerificationWarning` if a re-verification check fails.
+
+    Returns
+    -------
+    SynthesisResult
+        The controller, the LMI bounds, the achieved norms, closed-loop poles, the
+        reconstruction conditioning and the re-verification checks.
+
+    Raises
+    ------
+    SynthesisInfeasible
+        If the LMIs are infeasible; the message names the smallest infeasible constraint sets,
+        found by re-solving with subsets.
+    ValueError
+        On an inconsistent partition or a forbidden feedthrough.
+
+    Notes
+    -----
+    LMIs of Scherer, Gahinet & Chilali (1997), section IV, with the region constraint of
+    Chilali & Gahinet (1996) and the H-infinity constraint in the gamma^2 form (the bounded
+    real lemma after the congruence ``diag(I, I, gamma I)``) so that ``gamma^2`` and ``nu^2``
+    enter linearly as in ``hinfmix``. One Lyapunov matrix serves every constraint, so the
+    bounds are conservative for the mixed problem; for a single objective without regions the
+    optimum equals the Riccati-based optimum (``control.hinfsyn`` / ``control.h2syn``).
+    """
+    p = _partition(plant, n_zinf, n_z2, n_y, n_u)
+    a, b = (float(v) for v in objective)
+    if n_zinf and a <= 0.0 and gamma_max is None:
+        raise ValueError("H-inf channel present: give a positive weight objective[0] or gamma_max")
+    if n_z2 and b <= 0.0 and nu_max is None:
+        raise ValueError("H2 channel present: give a positive weight objective[1] or nu_max")
+    if backoff < 0.0:
+        raise ValueError("backoff must be >= 0")
+    regions = tuple(regions)
+    opts = dict(solver_options or {})
+    if solver.upper() == "CLARABEL":
+        opts.setdefault("direct_solve_method", "faer")
+    if scale:
+        ps, _, Tu, Ty = _scale(p)
+    else:
+        ps, Tu, Ty = p, np.eye(p.B2.shape[1]), np.eye(p.Cy.shape[0])
+    g2max = None if gamma_max is None else float(gamma_max) ** 2
+    s2max = None if nu_max is None else float(nu_max) ** 2
+
+    def build(g_bound, s_bound):
+        lm = _Lmis(ps, n_zinf, n_z2)
+        cons = lm.base()
+        if n_zinf:
+            cons += lm.hinf(g_bound)
+        if n_z2:
+            cons += lm.h2(s_bound)
+        for reg in regions:
+            cons += lm.region(reg)
+        return lm, cons
+
+    # Stage 1: the optimum.
+    lm, cons = build(g2max, s2max)
+    obj = 0
+    if n_zinf and a > 0:
+        obj = obj + a * lm.g
+    if n_z2 and b > 0:
+        obj = obj + b * lm.s
+    prob = cp.Problem(cp.Minimize(obj), cons)
+    status, t_total, iters = _solve(prob, solver, opts)
+    if status not in _OK:
+        failing = _diagnose(ps, n_zinf, n_z2, regions, g2max, s2max, solver, opts)
+        raise SynthesisInfeasible(
+            f"hinfmix: LMI specification infeasible (solver status {status!r}); "
+            f"infeasible constraint set(s): {'; '.join(failing)}",
+            failing,
+            status,
+        )
+    g_opt = math.sqrt(max(float(lm.g.value), 0.0)) if n_zinf else math.nan
+    n_opt = math.sqrt(max(float(lm.s.value), 0.0)) if n_z2 else math.nan
+    fix_d2 = bool(n_z2 and np.any(ps.D22 != 0.0) and np.any(ps.Dy1 != 0.0))
+    ctx = (plant, ps, Tu, Ty, n_zinf, n_z2, n_y, n_u, regions, fix_d2)
+    cand1 = _candidate(lm, g_opt, n_opt, status, ctx)
+    chosen = cand1
+    extra: dict = {"stage1_status": status, "used_stage": 1}
+
+    # Stage 2: back off from the optimum and centre the Lyapunov matrix.
+    if backoff > 0.0:
+        f = (1.0 + backoff) ** 2
+        gb = f * g_opt**2 if n_zinf else None
+        sb = f * n_opt**2 if n_z2 else None
+        if gb is not None and g2max is not None:
+            gb = min(gb, g2max)
+        if sb is not None and s2max is not None:
+            sb = min(sb, s2max)
+        lm2, cons2 = build(gb, sb)
+        prob2, tvar = _centring_problem(lm, lm2, cons2)
+        status2, dt2, it2 = _solve(prob2, solver, opts)
+        t_total += dt2
+        iters += it2
+        extra["stage2_status"] = status2
+        if status2 in _OK and lm2.X.value is not None:
+            g2 = math.sqrt(max(float(lm2.g.value), 0.0)) if n_zinf else math.nan
+            n2 = math.sqrt(max(float(lm2.s.value), 0.0)) if n_z2 else math.nan
+            cand2 = _candidate(lm2, g2, n2, status2, ctx)
+            extra["separation_t"] = float(tvar.value)
+            # Prefer the backed-off design unless it fails verification and the optimum passes.
+            if cand2["verified"] or not cand1["verified"]:
+                chosen = cand2
+                extra["used_stage"] = 2
+            else:
+                extra["stage2_failed_checks"] = [k for k, v in cand2["checks"].items() if not v]
+        else:
+            extra["stage2_failed_checks"] = [f"solver status {status2}"]
+    extra.update(chosen.pop("extra"))
+    if warn and not chosen["verified"]:
+        failed = [k for k, v in chosen["checks"].items() if not v]
+        warnings.warn(
+            f"hinfmix: reconstructed controller fails re-verification: {failed}",
+            SynthesisVerificationWarning,
+            stacklevel=2,
+        )
+    if warn and extra.get("used_stage") == 1 and backoff > 0.0:
+        warnings.warn(
+            "hinfmix: back-off solve unusable "
+            f"({extra.get('stage2_failed_checks')}); returning the optimum",
+            SynthesisVerificationWarning,
+            stacklevel=2,
+        )
+    return SynthesisResult(
+        gamma_opt=g_opt,
+        nu_opt=n_opt,
+        cond_I_minus_XY_opt=cand1["cond_I_minus_XY"],
+        solve_time=t_total,
+        iterations=iters,
+        extra=extra,
+        **chosen,
+    )
+
+
+def _candidate(lm: _Lmis, gamma: float, nu: float, status: str, ctx) -> dict:
+    """Rebuild the controller from a solution, close the loop on the original plant, verify."""
+    plant, ps, Tu, Ty, n_zinf, n_z2, n_y, n_u, regions, fix_d2 = ctx
+    Ak, Bk, Ck, Dk, cond = _reconstruct(lm)
+    extra: dict = {}
+    if fix_d2:
+        # D_2cl = D22 Dk Dy1 must vanish: remove the solver's round-off from Dk.
+        Dk = Dk - np.linalg.pinv(ps.D22) @ (ps.D22 @ Dk @ ps.Dy1) @ np.linalg.pinv(ps.Dy1)
+    # Undo the scaling: u = Tu us, ys = Ty^-1 y (the controller state basis is free).
+    Tyi = np.diag(1.0 / np.diag(Ty))
+    K = control.ss(Ak, Bk @ Tyi, Tu @ Ck, Tu @ Dk @ Tyi)
+    cl = closed_loop(plant, K, n_y, n_u)
+    poles = np.linalg.eigvals(cl.A)
+    checks: dict[str, bool] = {"stable": is_stable(cl)}
+    margins: dict[str, float] = {}
+    for reg in regions:
+        m = float(np.max(region_margin(reg, poles))) if poles.size else -math.inf
+        margins[reg.name] = m
+        checks[f"region {reg.name}"] = m < 0.0
+    hinf_ach = h2_ach = math.nan
+    if n_zinf:
+        hinf_ach = hinf_norm(cl[:n_zinf, :])[0] if checks["stable"] else math.inf
+        checks["hinf <= gamma"] = bool(hinf_ach <= gamma * (1.0 + _VERIFY_RTOL))
+    if n_z2:
+        cl2 = cl[n_zinf:, :]
+        d2 = float(np.abs(np.asarray(cl2.D)).max()) if cl2.D.size else 0.0
+        extra["D2_closed_loop_max"] = d2
+        if 0.0 < d2 <= 1e-12 * max(1.0, float(np.abs(np.asarray(K.D)).max(initial=0.0))):
+            # Round-off only: evaluate the strictly proper part.
+            cl2 = control.ss(cl2.A, cl2.B, cl2.C, np.zeros_like(np.asarray(cl2.D)))
+        h2_ach = h2_norm(cl2) if checks["stable"] else math.inf
+        checks["h2 <= nu"] = bool(h2_ach <= nu * (1.0 + _VERIFY_RTOL))
+    return {
+        "controller": K,
+        "closed_loop": cl,
+        "gamma": gamma,
+        "nu": nu,
+        "hinf_achieved": hinf_ach,
+        "h2_achieved": h2_ach,
+        "poles": poles,
+        "region_margins": margins,
+        "cond_I_minus_XY": cond,
+        "checks": checks,
+        "verified": all(checks.values()),
+        "status": status,
+        "extra": extra,
+    }
+
+
+def hinfsyn_lmi(plant: control.StateSpace, n_y: int, n_u: int, **kwargs) -> SynthesisResult:
+    """H-infinity output-feedback synthesis by LMIs (``hinfmix`` with ``n_z2 = 0``).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        Generalized plant, outputs ``[z; y]``, inputs ``[w; u]`` (the same convention as
+        :func:`control.hinfsyn`, which takes ``nmeas = n_y`` and ``ncon = n_u``).
+    n_y, n_u : int
+        Number of measurements and control inputs.
+    **kwargs
+        Passed to :func:`hinfmix` (``regions``, ``gamma_max``, ``backoff``, ...).
+
+    Returns
+    -------
+    SynthesisResult
+    """
+    n_z = plant.noutputs - n_y
+    return hinfmix(plant, n_z, 0, n_y, n_u, objective=(1.0, 0.0), **kwargs)
+
+
+def h2syn_lmi(plant: control.StateSpace, n_y: int, n_u: int, **kwargs) -> SynthesisResult:
+    """H2 output-feedback synthesis by LMIs (``hinfmix`` with ``n_zinf = 0``).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        Generalized plant, outputs ``[z; y]``, inputs ``[w; u]``; ``D_zw`` must be zero.
+    n_y, n_u : int
+        Number of measurements and control inputs.
+    **kwargs
+        Passed to :func:`hinfmix` (``regions``, ``nu_max``, ``backoff``, ...).
+
+    Returns
+    -------
+    SynthesisResult
+    """
+    n_z = plant.noutputs - n_y
+    return hinfmix(plant, 0, n_z, n_y, n_u, objective=(0.0, 1.0), **kwargs)
