@@ -368,7 +368,10 @@ def _centring_problem(
 def _solve(prob: cp.Problem, solver: str, opts: dict) -> tuple[str, float, int]:
     t0 = time.perf_counter()
     try:
-        prob.solve(solver=solver, **opts)
+        with warnings.catch_warnings():
+            # "Solution may be inaccurate": the status is recorded and the design re-verified.
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver=solver, **opts)
         status = str(prob.status)
     except cp.SolverError as exc:
         status = f"solver_error: {exc}"
@@ -472,8 +475,9 @@ def _diagnose(
                 cons += lm.h2(nu2_max)
             else:
                 cons += lm.region(g)
-        if not any(g in ("hinf", "h2") for _, g in subset):
-            cons += lm.lyapunov()
+        # Closed-loop stability with the same Lyapunov matrix (implied by the norm LMIs), so
+        # that a region that does not exclude the right half-plane is judged with stability.
+        cons += lm.lyapunov()
         status, _, _ = _solve(cp.Problem(cp.Minimize(0), cons), solver, opts)
         return status in _OK
 
@@ -631,7 +635,13 @@ def hinfmix(
             sb = min(sb, s2max)
         lm2, cons2 = build(gb, sb)
         prob2, tvar = _centring_problem(lm, lm2, cons2)
-        status2, dt2, it2 = _solve(prob2, solver, opts)
+        opts2 = dict(opts)
+        if solver.upper() == "CLARABEL":
+            # A centring step: a relative gap of 1e-6 is ample (Clarabel otherwise often stalls
+            # at about 1e-6 and reports "AlmostSolved").
+            opts2.setdefault("tol_gap_rel", 1e-6)
+            opts2.setdefault("tol_gap_abs", 1e-6)
+        status2, dt2, it2 = _solve(prob2, solver, opts2)
         t_total += dt2
         iters += it2
         extra["stage2_status"] = status2

@@ -1,0 +1,224 @@
+"""Tests for wadc.design._regions and wadc.design._synthesis (LMI mixed H2/H-inf synthesis)."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import control
+import numpy as np
+import pytest
+
+from wadc.design._norms import h2_norm, hinf_norm, is_stable
+from wadc.design._regions import (
+    LmiRegion,
+    cone,
+    disk,
+    half_plane,
+    intersect,
+    left_bound,
+    region_contains,
+    region_margin,
+)
+from wadc.design._synthesis import (
+    SynthesisInfeasible,
+    closed_loop,
+    h2syn_lmi,
+    hinfmix,
+    hinfsyn_lmi,
+)
+
+# ---------------------------------------------------------------------------------------------
+# Plants
+
+
+def regular_plant(seed: int, n: int = 4, instability: float = 0.5) -> control.StateSpace:
+    """Regular H-inf/H2 plant (D12 = [0; I], D21 = [0, I]), outputs [z; u; y], inputs [w; v; u].
+
+    The open loop is unstable (rightmost pole at ``instability``).
+    """
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A -= (np.linalg.eigvals(A).real.max() - instability) * np.eye(n)
+    B = np.hstack([rng.standard_normal((n, 1)), np.zeros((n, 1)), rng.standard_normal((n, 1))])
+    C = np.vstack([rng.standard_normal((1, n)), np.zeros((1, n)), rng.standard_normal((1, n))])
+    D = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
+    return control.ss(A, B, C, D)
+
+
+def mixed_plant(seed: int, n: int = 4) -> control.StateSpace:
+    """Outputs [z_inf = u; z_2 = C2 x; y], inputs [w_1; w_2 (sensor noise); u]; open loop stable
+    but with a slow pole at -0.05 that the regions below must move."""
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((n, n))
+    A -= (np.linalg.eigvals(A).real.max() + 0.05) * np.eye(n)
+    B = np.hstack([rng.standard_normal((n, 1)), np.zeros((n, 1)), rng.standard_normal((n, 1))])
+    C = np.vstack([np.zeros((1, n)), rng.standard_normal((1, n)), rng.standard_normal((1, n))])
+    D = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    return control.ss(A, B, C, D)
+
+
+REGIONS = (cone(0.3), half_plane(0.2), left_bound(20.0))
+
+
+@pytest.fixture(scope="module")
+def mixed_design():
+    P = mixed_plant(0)
+    return P, hinfmix(P, 1, 1, 1, 1, regions=REGIONS, objective=(1.0, 1.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Regions
+
+
+def test_regions_characteristic_functions():
+    assert region_contains(half_plane(0.5), -0.6 + 3j)
+    assert not region_contains(half_plane(0.5), -0.4)
+    assert region_contains(left_bound(2.0), -1.9 + 10j)
+    assert not region_contains(left_bound(2.0), -2.1)
+    c = cone(0.15)
+    z_in = 0.2 * np.exp(1j * (math.pi - math.acos(0.16)))  # damping 0.16
+    z_out = 0.2 * np.exp(1j * (math.pi - math.acos(0.14)))
+    assert region_contains(c, z_in) and region_contains(c, np.conj(z_in))
+    assert not region_contains(c, z_out) and not region_contains(c, 0.1)
+    assert region_contains(disk(-2.0, 1.0), -2.5 + 0.5j)
+    assert not region_contains(disk(-2.0, 1.0), -0.9)
+    both = intersect(c, half_plane(0.5))
+    assert both.order == 3
+    pts = np.array([-1.0 + 1j, -0.1 + 0.1j, -1.0 + 10j])
+    np.testing.assert_array_equal(region_contains(both, pts), [True, False, False])
+    np.testing.assert_array_equal(region_contains([c, half_plane(0.5)], pts), [True, False, False])
+    assert region_margin(half_plane(1.0), -3.0) == pytest.approx(-4.0)
+    assert -2.0 + 1j in half_plane(1.0)
+    with pytest.raises(ValueError):
+        LmiRegion(np.array([[0.0, 1.0], [0.0, 0.0]]), np.eye(2), "L not symmetric")
+
+
+# ---------------------------------------------------------------------------------------------
+# Pure H-inf and pure H2 against slycot's Riccati solutions
+
+
+@pytest.mark.slycot
+@pytest.mark.parametrize("seed", [0, 1])
+def test_hinf_agrees_with_slycot(seed):
+    pytest.importorskip("slycot")
+    P = regular_plant(seed)
+    _, _, gam_ric, _ = control.hinfsyn(P, 1, 1)
+    res = hinfsyn_lmi(P, 1, 1, backoff=0.01)
+    assert res.gamma_opt == pytest.approx(gam_ric, rel=0.02)
+    assert res.verified, res.checks
+    assert res.hinf_achieved <= res.gamma * (1 + 1e-6)
+    assert res.gamma <= 1.01 * res.gamma_opt * (1 + 1e-9)
+    # independent closed loop (python-control's LFT) and norm
+    cl = P.lft(res.controller, 1, 1)
+    assert is_stable(cl)
+    assert control.norm(cl, "inf") <= res.gamma * (1 + 1e-6)
+    # the back-off brings the reconstruction back to the plant's time scale
+    assert res.cond_I_minus_XY < res.cond_I_minus_XY_opt
+    assert np.abs(np.linalg.eigvals(res.controller.A)).max() < 1e3
+
+
+@pytest.mark.slycot
+@pytest.mark.parametrize("seed", [0, 3])
+def test_h2_agrees_with_slycot(seed):
+    pytest.importorskip("slycot")
+    P = regular_plant(seed)
+    K_ric = control.h2syn(P, 1, 1)
+    nu_ric = h2_norm(P.lft(K_ric, 1, 1))
+    res = h2syn_lmi(P, 1, 1)
+    assert res.nu_opt == pytest.approx(nu_ric, rel=0.02)
+    assert res.verified, res.checks
+    cl = P.lft(res.controller, 1, 1)
+    assert control.norm(cl, 2) <= res.nu * (1 + 1e-6)
+    assert res.h2_achieved >= nu_ric * (1 - 1e-6)  # cannot beat the optimum
+
+
+# ---------------------------------------------------------------------------------------------
+# Mixed design with regional pole placement
+
+
+def test_mixed_design_bounds_and_regions(mixed_design):
+    P, res = mixed_design
+    assert res.verified, res.checks
+    assert res.status in ("optimal", "optimal_inaccurate")
+    cl = P.lft(res.controller, 1, 1)  # w -> [z_inf; z_2], computed independently
+    poles = np.linalg.eigvals(cl.A)
+    np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(res.poles), atol=1e-8)
+    for reg in REGIONS:
+        assert np.all(region_contains(reg, poles)), reg.name
+    assert is_stable(cl)
+    hinf = control.norm(cl[0, :], "inf")
+    h2 = control.norm(cl[1, :], 2)
+    assert hinf <= res.gamma * (1 + 1e-6)
+    assert h2 <= res.nu * (1 + 1e-6)
+    assert hinf == pytest.approx(res.hinf_achieved, rel=1e-6)
+    assert h2 == pytest.approx(res.h2_achieved, rel=1e-6)
+    # back-off: bounds within 1 % of the optimum, better-conditioned reconstruction
+    assert res.gamma <= 1.01 * res.gamma_opt * (1 + 1e-9)
+    assert res.nu <= 1.01 * res.nu_opt * (1 + 1e-9)
+    assert res.cond_I_minus_XY < res.cond_I_minus_XY_opt
+    assert res.controller.nstates == P.nstates
+    # the open-loop pole at -0.05 violates the decay region; the closed loop does not
+    assert not np.all(region_contains(half_plane(0.2), np.linalg.eigvals(P.A)))
+
+
+def test_closed_loop_helper_matches_lft(mixed_design):
+    P, res = mixed_design
+    mine = closed_loop(P, res.controller, 1, 1)
+    ref = P.lft(res.controller, 1, 1)
+    assert hinf_norm(mine)[0] == pytest.approx(hinf_norm(ref)[0], rel=1e-9)
+
+
+def test_regions_tighten_the_h2_bound():
+    P = mixed_plant(0)
+    free = hinfmix(P, 1, 1, 1, 1, regions=(), backoff=0.0)
+    placed = hinfmix(P, 1, 1, 1, 1, regions=REGIONS, backoff=0.0)
+    # adding constraints cannot improve the optimum
+    obj_free = free.gamma_opt**2 + free.nu_opt**2
+    obj_placed = placed.gamma_opt**2 + placed.nu_opt**2
+    assert obj_placed >= obj_free * (1 - 1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# Errors
+
+
+def test_infeasible_region_is_named():
+    # A mode at -0.05 that neither u nor y sees: it cannot leave the region boundary.
+    P0 = mixed_plant(1, n=3)
+    A = np.block([[P0.A, np.zeros((3, 1))], [np.zeros((1, 3)), -0.05 * np.ones((1, 1))]])
+    B = np.vstack([P0.B, np.zeros((1, 3))])
+    C = np.hstack([P0.C, np.zeros((3, 1))])
+    P = control.ss(A, B, C, P0.D)
+    with pytest.raises(SynthesisInfeasible) as exc:
+        hinfmix(P, 1, 1, 1, 1, regions=(half_plane(0.2), cone(0.1)))
+    assert exc.value.failing == ("region 'Re z < -0.2'",)
+    assert "Re z < -0.2" in str(exc.value)
+
+
+def test_infeasible_gamma_bound_is_named():
+    P = regular_plant(0)  # open-loop unstable: gamma cannot be made small
+    opt = hinfsyn_lmi(P, 1, 1, backoff=0.0).gamma_opt
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(SynthesisInfeasible) as exc:
+            hinfsyn_lmi(P, 1, 1, gamma_max=0.9 * opt)
+    assert len(exc.value.failing) == 1
+    assert exc.value.failing[0].startswith("H-inf (gamma <=")
+    # a bound above the optimum is feasible and respected
+    res = hinfsyn_lmi(P, 1, 1, gamma_max=1.2 * opt)
+    assert res.verified and res.gamma <= 1.2 * opt * (1 + 1e-9)
+
+
+def test_partition_checks():
+    P = mixed_plant(0)
+    bad = control.ss(P.A, P.B, P.C, P.D + np.array([[0, 0, 0], [0.1, 0, 0], [0, 0, 0]]))
+    with pytest.raises(ValueError, match="D_2w"):
+        hinfmix(bad, 1, 1, 1, 1)
+    bad = control.ss(P.A, P.B, P.C, P.D + np.array([[0, 0, 0], [0, 0, 0], [0, 0, 0.1]]))
+    with pytest.raises(ValueError, match="D_yu"):
+        hinfmix(bad, 1, 1, 1, 1)
+    with pytest.raises(ValueError, match="outputs"):
+        hinfmix(P, 2, 1, 1, 1)
+    with pytest.raises(ValueError, match="gamma_max"):
+        hinfmix(P, 1, 1, 1, 1, objective=(0.0, 1.0))
