@@ -1,0 +1,73 @@
+"""Power-system models: cases, power flow, dynamic models, simulation, linearization, modes.
+
+The public surface; implementation lives in private ``_module.py`` files.
+"""
+
+from wadc.grid._case import Case, Exciter, Generator, Governor, Machine, Pss, load_case
+from wadc.grid._errors import CaseError
+from wadc.grid._events import (
+    BusFault,
+    Event,
+    LineFault,
+    LineTrip,
+    LoadStep,
+    TorquePulse,
+    event_from_dict,
+)
+from wadc.grid._linearize import LinearModel, linearize, output_names, outputs
+from wadc.grid._matpower import read_matpower
+from wadc.grid._modal import ModalAnalysis, Mode, coherent_groups, eig, modal_analysis
+from wadc.grid._model import DynamicModel, NetworkState, build_model
+from wadc.grid._network import Network, make_ybus, network_from_matpower
+from wadc.grid._powerflow import PowerFlowDiverged, PowerFlowResult, solve_power_flow
+from wadc.grid._simulate import (
+    Simulation,
+    SimulationDiverged,
+    SimulationResult,
+    Snapshot,
+    channel_names,
+    simulate,
+)
+
+__all__ = [
+    "BusFault",
+    "Case",
+    "CaseError",
+    "DynamicModel",
+    "Event",
+    "Exciter",
+    "Generator",
+    "Governor",
+    "LineFault",
+    "LineTrip",
+    "LinearModel",
+    "LoadStep",
+    "Machine",
+    "ModalAnalysis",
+    "Mode",
+    "Network",
+    "NetworkState",
+    "PowerFlowDiverged",
+    "PowerFlowResult",
+    "Pss",
+    "Simulation",
+    "SimulationDiverged",
+    "SimulationResult",
+    "Snapshot",
+    "TorquePulse",
+    "build_model",
+    "channel_names",
+    "coherent_groups",
+    "eig",
+    "event_from_dict",
+    "linearize",
+    "load_case",
+    "make_ybus",
+    "modal_analysis",
+    "network_from_matpower",
+    "output_names",
+    "outputs",
+    "read_matpower",
+    "simulate",
+    "solve_power_flow",
+]
