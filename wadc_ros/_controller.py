@@ -1,0 +1,593 @@
+"""Network-free core of the wide-area damping controller node.
+
+:func:`load_controller_file` is a small reader of the controller file of ``docs/conventions.md``
+(format ``"wadc-controller"``, version 1), independent of ``wadc.design`` which writes it.
+:class:`DiscreteController` runs the model at a fixed sample time: it computes the deviation
+``u = measurement - operating_point``, updates the state, clips the outputs to their limits and
+handles missing or stale measurements. :class:`LatencyRecorder` collects measurement-to-command
+latencies. Times are in seconds, signals in the units of the controller file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from scipy.signal import cont2discrete
+
+__all__ = [
+    "ControllerFileError",
+    "ControllerInput",
+    "ControllerModel",
+    "ControllerOutput",
+    "ControllerStats",
+    "DiscreteController",
+    "LatencyRecorder",
+    "load_controller_file",
+    "parse_controller",
+]
+
+FORMAT = "wadc-controller"
+VERSION = 1
+_T_EPS = 1e-9  # s, tolerance of time comparisons (sums of float periods)
+
+
+# --------------------------------------------------------------------------- file reader
+class ControllerFileError(ValueError):
+    """A controller file is malformed; names the file, the field and the offending value."""
+
+    def __init__(self, file: str, fld: str, value: Any, problem: str) -> None:
+        self.file = file
+        self.field = fld
+        self.value = value
+        text = repr(value)
+        if len(text) > 80:
+            text = text[:77] + "..."
+        super().__init__(f"{file}: field {fld!r}: {problem} (value {text})")
+
+
+@dataclass(frozen=True)
+class ControllerInput:
+    """One controller input: a measured signal and its operating point (signal unit)."""
+
+    signal: str
+    unit: str
+    operating_point: float
+    base_mva: float | None = None
+
+
+@dataclass(frozen=True)
+class ControllerOutput:
+    """One controller output: the generator it acts on and its limits (signal unit)."""
+
+    generator: str
+    signal: str
+    unit: str
+    min: float
+    max: float
+
+
+@dataclass(frozen=True)
+class ControllerModel:
+    """Validated content of a controller file.
+
+    ``A, B, C, D`` are ``dx/dt = A x + B u, y = C x + D u`` when ``sample_time_s`` is ``None``, else
+    ``x[k+1] = A x[k] + B u[k], y[k] = C x[k] + D u[k]`` at that sample time (s).
+    """
+
+    name: str
+    case: str
+    sample_time_s: float | None
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    states: tuple[str, ...]
+    inputs: tuple[ControllerInput, ...]
+    outputs: tuple[ControllerOutput, ...]
+    description: str = ""
+    metadata: dict[str, Any] = field(default_factory=dict)
+    source: str = "<dict>"
+
+    @property
+    def input_signals(self) -> tuple[str, ...]:
+        """Names of the measured signals, in input order."""
+        return tuple(i.signal for i in self.inputs)
+
+    @property
+    def generators(self) -> tuple[str, ...]:
+        """Names of the actuated generators, in output order."""
+        return tuple(o.generator for o in self.outputs)
+
+    @property
+    def is_discrete(self) -> bool:
+        """True if the matrices are a discrete-time model."""
+        return self.sample_time_s is not None
+
+
+def _is_num(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def _req(file: str, d: Mapping[str, Any], key: str, prefix: str = "") -> Any:
+    if key not in d:
+        raise ControllerFileError(file, prefix + key, None, "is required")
+    return d[key]
+
+
+def _string(file: str, fld: str, v: Any, *, empty_ok: bool = False) -> str:
+    if not isinstance(v, str) or (not empty_ok and not v):
+        raise ControllerFileError(file, fld, v, "must be a non-empty string")
+    return v
+
+
+def _finite(file: str, fld: str, v: Any) -> float:
+    if not _is_num(v) or not math.isfinite(v):
+        raise ControllerFileError(file, fld, v, "must be a finite number")
+    return float(v)
+
+
+def _matrix(file: str, fld: str, v: Any, rows: int, cols: int) -> np.ndarray:
+    if not isinstance(v, list):
+        raise ControllerFileError(file, fld, v, f"must be a {rows}x{cols} list of lists")
+    if rows * cols == 0 and (v == [] or all(r == [] for r in v)) and len(v) in (0, rows):
+        return np.zeros((rows, cols))
+    if len(v) != rows:
+        raise ControllerFileError(file, fld, v, f"must have {rows} rows, has {len(v)}")
+    out = np.empty((rows, cols))
+    for i, row in enumerate(v):
+        if not isinstance(row, list) or len(row) != cols:
+            n = len(row) if isinstance(row, list) else "no"
+            raise ControllerFileError(
+                file, f"{fld}[{i}]", row, f"must have {cols} columns, has {n}"
+            )
+        for j, x in enumerate(row):
+            out[i, j] = _finite(file, f"{fld}[{i}][{j}]", x)
+    return out
+
+
+def _entries(file: str, fld: str, v: Any) -> list[Mapping[str, Any]]:
+    if not isinstance(v, list) or not v:
+        raise ControllerFileError(file, fld, v, "must be a non-empty list of objects")
+    for k, e in enumerate(v):
+        if not isinstance(e, Mapping):
+            raise ControllerFileError(file, f"{fld}[{k}]", e, "must be an object")
+    return v
+
+
+def parse_controller(
+    d: Any, source: str = "<dict>", expected_case: str | None = None
+) -> ControllerModel:
+    """Validate a decoded controller file and return the model.
+
+    Parameters
+    ----------
+    d : object
+        Decoded JSON.
+    source : str
+        Name used in error messages (the file path).
+    expected_case : str, optional
+        Required value of ``case`` (for example ``"ieee39"``).
+
+    Raises
+    ------
+    ControllerFileError
+        On the first problem found, naming the field and value.
+    """
+    f = source
+    if not isinstance(d, Mapping):
+        raise ControllerFileError(f, "<top level>", d, "must be a JSON object")
+    fmt = _req(f, d, "format")
+    if fmt != FORMAT:
+        raise ControllerFileError(f, "format", fmt, f"must be {FORMAT!r}")
+    ver = _req(f, d, "version")
+    if not isinstance(ver, int) or isinstance(ver, bool) or ver != VERSION:
+        raise ControllerFileError(f, "version", ver, f"unsupported; this reader knows {VERSION}")
+    name = _string(f, "name", _req(f, d, "name"))
+    description = _string(f, "description", d.get("description", ""), empty_ok=True)
+    case = _string(f, "case", _req(f, d, "case"))
+    if expected_case is not None and case != expected_case:
+        raise ControllerFileError(f, "case", case, f"expected {expected_case!r}")
+    ts = _req(f, d, "sample_time_s")
+    if ts is not None:
+        ts = _finite(f, "sample_time_s", ts)
+        if ts <= 0:
+            raise ControllerFileError(f, "sample_time_s", ts, "must be > 0 or null")
+    states = _req(f, d, "states")
+    if not isinstance(states, list) or not all(isinstance(s, str) and s for s in states):
+        raise ControllerFileError(f, "states", states, "must be a list of non-empty strings")
+    if len(set(states)) != len(states):
+        raise ControllerFileError(f, "states", states, "names must be unique")
+
+    inputs = []
+    for k, e in enumerate(_entries(f, "inputs", _req(f, d, "inputs"))):
+        p = f"inputs[{k}]."
+        base = e.get("base_mva")
+        if base is not None:
+            base = _finite(f, p + "base_mva", base)
+            if base <= 0:
+                raise ControllerFileError(f, p + "base_mva", base, "must be > 0")
+        inputs.append(
+            ControllerInput(
+                signal=_string(f, p + "signal", _req(f, e, "signal", p)),
+                unit=_string(f, p + "unit", _req(f, e, "unit", p)),
+                operating_point=_finite(f, p + "operating_point", _req(f, e, "operating_point", p)),
+                base_mva=base,
+            )
+        )
+    sigs = [i.signal for i in inputs]
+    if len(set(sigs)) != len(sigs):
+        raise ControllerFileError(f, "inputs", sigs, "signals must be unique")
+
+    outputs = []
+    for k, e in enumerate(_entries(f, "outputs", _req(f, d, "outputs"))):
+        p = f"outputs[{k}]."
+        lo = _finite(f, p + "min", _req(f, e, "min", p))
+        hi = _finite(f, p + "max", _req(f, e, "max", p))
+        if not lo < hi:
+            raise ControllerFileError(f, p + "max", hi, f"must be > min = {lo}")
+        outputs.append(
+            ControllerOutput(
+                generator=_string(f, p + "generator", _req(f, e, "generator", p)),
+                signal=_string(f, p + "signal", _req(f, e, "signal", p)),
+                unit=_string(f, p + "unit", _req(f, e, "unit", p)),
+                min=lo,
+                max=hi,
+            )
+        )
+    gens = [o.generator for o in outputs]
+    if len(set(gens)) != len(gens):
+        raise ControllerFileError(f, "outputs", gens, "generators must be unique")
+
+    n, m, q = len(states), len(inputs), len(outputs)
+    mats = {
+        "A": _matrix(f, "A", _req(f, d, "A"), n, n),
+        "B": _matrix(f, "B", _req(f, d, "B"), n, m),
+        "C": _matrix(f, "C", _req(f, d, "C"), q, n),
+        "D": _matrix(f, "D", _req(f, d, "D"), q, m),
+    }
+    meta = d.get("metadata", {})
+    if not isinstance(meta, Mapping):
+        raise ControllerFileError(f, "metadata", meta, "must be an object")
+    return ControllerModel(
+        name=name,
+        case=case,
+        sample_time_s=ts,
+        states=tuple(states),
+        inputs=tuple(inputs),
+        outputs=tuple(outputs),
+        description=description,
+        metadata=dict(meta),
+        source=f,
+        **mats,
+    )
+
+
+def load_controller_file(
+    path: str | os.PathLike[str], expected_case: str | None = None
+) -> ControllerModel:
+    """Read and validate a controller JSON file (format ``"wadc-controller"``, version 1).
+
+    Parameters
+    ----------
+    path : path-like
+        File to read.
+    expected_case : str, optional
+        Required value of the file's ``case``.
+
+    Raises
+    ------
+    ControllerFileError
+        If the file cannot be read or decoded, or any field is invalid.
+    """
+    f = os.fspath(path)
+    try:
+        with open(f, encoding="utf-8") as fh:
+            d = json.load(fh, parse_constant=lambda c: float(c))
+    except OSError as e:
+        raise ControllerFileError(f, "<file>", f, f"cannot be read: {e.strerror}") from e
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ControllerFileError(f, "<file>", f, f"is not valid JSON: {e}") from e
+    return parse_controller(d, source=f, expected_case=expected_case)
+
+
+# --------------------------------------------------------------------------- discretization
+def _discretize(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, dt: float, method: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    if A.shape[0] == 0:
+        return A.copy(), B.copy(), C.copy(), D.copy()
+    Ad, Bd, Cd, Dd, _ = cont2discrete(
+        (A, B, C, D), dt, method="bilinear" if method == "tustin" else "zoh"
+    )
+    return Ad, Bd, Cd, Dd
+
+
+def _d2c_zoh(A: np.ndarray, B: np.ndarray, dt: float, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous (A, B) whose zero-order-hold discretization at ``dt`` is the given model."""
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:], M[n:, n:] = A, B, np.eye(m)
+    L = scipy.linalg.logm(M) / dt
+    if np.iscomplexobj(L):
+        if np.abs(L.imag).max() > 1e-8 * max(1.0, np.abs(L.real).max()):
+            raise ValueError(
+                f"{where}: the discrete model has no real continuous equivalent (eigenvalues on "
+                "the negative real axis); it cannot be resampled"
+            )
+        L = L.real
+    return L[:n, :n], L[:n, n:]
+
+
+# --------------------------------------------------------------------------- controller
+@dataclass
+class ControllerStats:
+    """Counters of a :class:`DiscreteController` (times in s)."""
+
+    steps: int = 0
+    missing_steps: int = 0  #: steps without a complete, finite, fresh measurement set
+    stale_steps: int = 0  #: of which rejected because ``t - t_meas > stale_after_s``
+    held_steps: int = 0
+    decayed_steps: int = 0
+    nonfinite_resets: int = 0  #: state overflowed to inf/NaN and was reset
+    irregular_steps: int = 0  #: steps whose spacing differed from the sample time by > 50 %
+    saturated_time_s: float = 0.0  #: time with at least one output clipped
+    saturated_time_per_output_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+class DiscreteController:
+    """Fixed-rate discrete WADC.
+
+    Parameters
+    ----------
+    model : ControllerModel
+        Model read by :func:`load_controller_file`.
+    sample_time_s : float
+        Controller period (s); :meth:`step` is expected every ``sample_time_s``.
+    method : {"tustin", "zoh"}
+        Discretization of a continuous model (and of the continuous equivalent when resampling).
+    on_missing : {"hold", "decay"}
+        Reaction to a step without a usable measurement set. ``"hold"``: freeze the state and hold
+        the last output while the last good set is at most ``stale_after_s`` old, then decay.
+        ``"decay"``: decay at once. Decay: the outputs decay as ``exp(-t/decay_time_s)`` to zero
+        (snapped to exactly 0 below 1e-9 of the limit) and the state is reset; when measurements
+        come back the controller restarts from a zero state.
+    decay_time_s : float
+        Time constant of the decay (s), > 0.
+    stale_after_s : float
+        Longest hold (s) and largest accepted age ``t - t_meas`` of a measurement set (s).
+    resample : bool
+        For a discrete model at another sample time: if false (default) raise ``ValueError``; if
+        true, convert it to its zero-order-hold continuous equivalent and discretize that.
+    bumpless : bool
+        On a (re)start from a zero state, the output continues from its previous value (0 after
+        :meth:`reset`) and the difference to the controller's output decays with
+        ``decay_time_s``. Without it the first output is ``D u``.
+    """
+
+    def __init__(
+        self,
+        model: ControllerModel,
+        sample_time_s: float,
+        method: str = "tustin",
+        on_missing: str = "hold",
+        decay_time_s: float = 0.5,
+        stale_after_s: float = 0.2,
+        resample: bool = False,
+        bumpless: bool = True,
+    ) -> None:
+        w = f"controller {model.name!r}"
+        if not _is_num(sample_time_s) or not 0 < sample_time_s < math.inf:
+            raise ValueError(f"{w}: sample_time_s must be > 0, got {sample_time_s!r}")
+        if method not in ("tustin", "zoh"):
+            raise ValueError(f"{w}: method must be 'tustin' or 'zoh', got {method!r}")
+        if on_missing not in ("hold", "decay"):
+            raise ValueError(f"{w}: on_missing must be 'hold' or 'decay', got {on_missing!r}")
+        if not _is_num(decay_time_s) or not 0 < decay_time_s < math.inf:
+            raise ValueError(f"{w}: decay_time_s must be > 0, got {decay_time_s!r}")
+        if not _is_num(stale_after_s) or not 0 <= stale_after_s < math.inf:
+            raise ValueError(f"{w}: stale_after_s must be >= 0, got {stale_after_s!r}")
+        dt = float(sample_time_s)
+        self.model = model
+        self.dt = dt
+        self.method = method
+        self.on_missing = on_missing
+        self.decay_time_s = float(decay_time_s)
+        self.stale_after_s = float(stale_after_s)
+        self.bumpless = bumpless
+        A, B, C, D = model.A, model.B, model.C, model.D
+        if model.sample_time_s is None:
+            mats = _discretize(A, B, C, D, dt, method)
+        elif abs(model.sample_time_s - dt) <= 1e-9 * dt:
+            mats = (A.copy(), B.copy(), C.copy(), D.copy())
+        elif not resample:
+            raise ValueError(
+                f"{w}: the file is discrete at {model.sample_time_s} s but the controller runs at "
+                f"{dt} s; use a matching sample time or resample=True"
+            )
+        elif A.shape[0] == 0:
+            mats = (A.copy(), B.copy(), C.copy(), D.copy())
+        else:
+            Ac, Bc = _d2c_zoh(A, B, model.sample_time_s, w)
+            mats = _discretize(Ac, Bc, C, D, dt, method)
+        self.Ad, self.Bd, self.Cd, self.Dd = (np.asarray(x, dtype=float) for x in mats)
+        self._signals = model.input_signals
+        self._op = np.array([i.operating_point for i in model.inputs])
+        self._lo = np.array([o.min for o in model.outputs])
+        self._hi = np.array([o.max for o in model.outputs])
+        self._zero_tol = 1e-9 * np.maximum(np.abs(self._lo), np.abs(self._hi))
+        self._a = math.exp(-dt / self.decay_time_s)
+        self.stats = ControllerStats(saturated_time_per_output_s=np.zeros(len(model.outputs)))
+        self.reset()
+
+    # -- state --
+    def reset(self) -> None:
+        """Clean restart: zero state, zero outputs; the next good step starts from there."""
+        n, q = self.Ad.shape[0], len(self.model.outputs)
+        self._x = np.zeros(n)
+        self._y = np.zeros(q)  # last (clipped) output
+        self._r = np.zeros(q)  # bumpless transfer residual
+        self._mode = "start"  # start | run | hold | decay
+        self._last_good_t: float | None = None
+        self._last_t: float | None = None
+
+    @property
+    def mode(self) -> str:
+        """``"start"``, ``"run"``, ``"hold"`` or ``"decay"``."""
+        return self._mode
+
+    @property
+    def outputs(self) -> dict[str, float]:
+        """Last output by generator."""
+        return dict(zip(self.model.generators, self._y.tolist(), strict=True))
+
+    @property
+    def state(self) -> np.ndarray:
+        """Copy of the discrete state vector."""
+        return self._x.copy()
+
+    # -- step --
+    def _deviation(self, meas: Mapping[str, float] | None) -> np.ndarray | None:
+        if meas is None:
+            return None
+        vals = np.empty(len(self._signals))
+        for k, sig in enumerate(self._signals):
+            v = meas.get(sig)
+            try:
+                x = float(v)  # type: ignore[arg-type]
+            except (TypeError, ValueError):
+                return None
+            if not math.isfinite(x):
+                return None
+            vals[k] = x
+        return vals - self._op
+
+    def step(
+        self, t: float, measurements: Mapping[str, float] | None, t_meas: float | None = None
+    ) -> dict[str, float]:
+        """Advance one sample.
+
+        Parameters
+        ----------
+        t : float
+            Current time (s).
+        measurements : mapping or None
+            ``signal -> value`` (signal units); ``None``, a missing signal or a NaN/inf value
+            make the step *missing*. Extra signals are ignored.
+        t_meas : float, optional
+            Time tag of the measurements (s); older than ``stale_after_s`` counts as missing.
+
+        Returns
+        -------
+        dict
+            ``generator -> output`` (signal units), clipped to [min, max], always finite.
+        """
+        st = self.stats
+        st.steps += 1
+        if self._last_t is not None and abs(t - self._last_t - self.dt) > 0.5 * self.dt:
+            st.irregular_steps += 1
+        self._last_t = t
+        u = self._deviation(measurements)
+        if u is not None and t_meas is not None and t - t_meas > self.stale_after_s + _T_EPS:
+            st.stale_steps += 1
+            u = None
+        y = None
+        if u is not None:
+            y = self._update(u)
+            if y is None:
+                st.nonfinite_resets += 1
+        if y is not None:
+            self._last_good_t = t
+        else:
+            st.missing_steps += 1
+            y = self._missing(t)
+        yc = np.clip(y, self._lo, self._hi)
+        clipped = yc != y
+        if clipped.any():
+            st.saturated_time_s += self.dt
+            st.saturated_time_per_output_s += self.dt * clipped
+        self._y = yc
+        return dict(zip(self.model.generators, yc.tolist(), strict=True))
+
+    def _update(self, u: np.ndarray) -> np.ndarray | None:
+        if self._mode in ("start", "decay"):
+            self._x[:] = 0.0
+            self._r = self._y - self.Dd @ u if self.bumpless else np.zeros_like(self._y)
+        with np.errstate(all="ignore"):
+            y = self.Cd @ self._x + self.Dd @ u + self._r
+            x = self.Ad @ self._x + self.Bd @ u
+        if not (np.isfinite(y).all() and np.isfinite(x).all()):
+            self._x[:] = 0.0
+            self._r[:] = 0.0
+            return None
+        self._x = x
+        self._r *= self._a
+        self._mode = "run"
+        return y
+
+    def _missing(self, t: float) -> np.ndarray:
+        age = math.inf if self._last_good_t is None else t - self._last_good_t
+        if self._mode == "start":
+            return self._y
+        if (
+            self.on_missing == "hold"
+            and self._mode != "decay"
+            and age <= self.stale_after_s + _T_EPS
+        ):
+            self._mode = "hold"
+            self.stats.held_steps += 1
+            return self._y
+        self._mode = "decay"
+        self.stats.decayed_steps += 1
+        self._x[:] = 0.0
+        self._r[:] = 0.0
+        y = self._y * self._a
+        y[np.abs(y) < self._zero_tol] = 0.0
+        return y
+
+
+# --------------------------------------------------------------------------- latency
+class LatencyRecorder:
+    """Collect measurement-to-command latencies ``t_cmd - t_meas`` (s)."""
+
+    def __init__(self) -> None:
+        self._lat: list[float] = []
+
+    def record(self, t_meas: float, t_cmd: float) -> float:
+        """Record one pair (s); return the latency (s). Raise ``ValueError`` if negative."""
+        lat = float(t_cmd) - float(t_meas)
+        if not math.isfinite(lat) or lat < 0.0:
+            raise ValueError(f"latency must be finite and >= 0, got t_meas={t_meas}, t_cmd={t_cmd}")
+        self._lat.append(lat)
+        return lat
+
+    def __len__(self) -> int:
+        return len(self._lat)
+
+    def percentiles(self, qs: Sequence[float] = (50.0, 90.0, 99.0, 100.0)) -> dict[float, float]:
+        """Return ``{q: latency at percentile q}`` (s); NaN when nothing was recorded."""
+        if not self._lat:
+            return {float(q): math.nan for q in qs}
+        vals = np.percentile(np.asarray(self._lat), list(qs))
+        return {float(q): float(v) for q, v in zip(qs, vals, strict=True)}
+
+    def summary(self) -> dict[str, float]:
+        """Return count, mean, min, p50, p90, p99 and max (s)."""
+        n = len(self._lat)
+        arr = np.asarray(self._lat) if n else np.array([math.nan])
+        p = self.percentiles((50.0, 90.0, 99.0))
+        return {
+            "count": float(n),
+            "mean_s": float(arr.mean()),
+            "min_s": float(arr.min()),
+            "p50_s": p[50.0],
+            "p90_s": p[90.0],
+            "p99_s": p[99.0],
+            "max_s": float(arr.max()),
+        }
