@@ -8,8 +8,9 @@ import warnings
 import control
 import numpy as np
 import pytest
+import scipy.linalg as sla
 
-from wadc.design._norms import h2_norm, hinf_norm, is_stable
+from wadc.design._norms import damping_table, h2_norm, hinf_norm, is_stable
 from wadc.design._regions import (
     LmiRegion,
     cone,
@@ -110,7 +111,7 @@ def test_hinf_agrees_with_slycot(seed):
     assert res.hinf_achieved <= res.gamma * (1 + 1e-6)
     assert res.gamma <= 1.01 * res.gamma_opt * (1 + 1e-9)
     # independent closed loop (python-control's LFT) and norm
-    cl = P.lft(res.controller, 1, 1)
+    cl = P.lft(res.controller, nu=1, ny=1)
     assert is_stable(cl)
     assert control.norm(cl, "inf") <= res.gamma * (1 + 1e-6)
     # the back-off brings the reconstruction back to the plant's time scale
@@ -124,11 +125,11 @@ def test_h2_agrees_with_slycot(seed):
     pytest.importorskip("slycot")
     P = regular_plant(seed)
     K_ric = control.h2syn(P, 1, 1)
-    nu_ric = h2_norm(P.lft(K_ric, 1, 1))
+    nu_ric = h2_norm(P.lft(K_ric, nu=1, ny=1))
     res = h2syn_lmi(P, 1, 1)
     assert res.nu_opt == pytest.approx(nu_ric, rel=0.02)
     assert res.verified, res.checks
-    cl = P.lft(res.controller, 1, 1)
+    cl = P.lft(res.controller, nu=1, ny=1)
     assert control.norm(cl, 2) <= res.nu * (1 + 1e-6)
     assert res.h2_achieved >= nu_ric * (1 - 1e-6)  # cannot beat the optimum
 
@@ -141,7 +142,7 @@ def test_mixed_design_bounds_and_regions(mixed_design):
     P, res = mixed_design
     assert res.verified, res.checks
     assert res.status in ("optimal", "optimal_inaccurate")
-    cl = P.lft(res.controller, 1, 1)  # w -> [z_inf; z_2], computed independently
+    cl = P.lft(res.controller, nu=1, ny=1)  # w -> [z_inf; z_2], computed independently
     poles = np.linalg.eigvals(cl.A)
     np.testing.assert_allclose(np.sort_complex(poles), np.sort_complex(res.poles), atol=1e-8)
     for reg in REGIONS:
@@ -165,7 +166,7 @@ def test_mixed_design_bounds_and_regions(mixed_design):
 def test_closed_loop_helper_matches_lft(mixed_design):
     P, res = mixed_design
     mine = closed_loop(P, res.controller, 1, 1)
-    ref = P.lft(res.controller, 1, 1)
+    ref = P.lft(res.controller, nu=1, ny=1)
     assert hinf_norm(mine)[0] == pytest.approx(hinf_norm(ref)[0], rel=1e-9)
 
 
@@ -177,6 +178,55 @@ def test_regions_tighten_the_h2_bound():
     obj_free = free.gamma_opt**2 + free.nu_opt**2
     obj_placed = placed.gamma_opt**2 + placed.nu_opt**2
     assert obj_placed >= obj_free * (1 - 1e-6)
+
+
+def oscillatory_plant(seed: int) -> control.StateSpace:
+    """Three lightly damped modes (0.3, 0.6, 1.1 Hz; 2-4 % damping) in random coordinates.
+
+    Inputs [w (load); v1, v2 (sensor noise); u], outputs [z_inf = u; z_2 = y_clean (2); y (2)].
+    """
+    rng = np.random.default_rng(seed)
+    blocks = []
+    for f, z in [(0.3, 0.02), (0.6, 0.04), (1.1, 0.03)]:
+        w = 2 * np.pi * f
+        wd = w * math.sqrt(1 - z * z)
+        blocks.append(np.array([[-z * w, wd], [-wd, -z * w]]))
+    T = rng.standard_normal((6, 6))
+    A = T @ sla.block_diag(*blocks) @ np.linalg.inv(T)
+    Cy = rng.standard_normal((2, 6))
+    B = np.hstack([rng.standard_normal((6, 1)), np.zeros((6, 2)), rng.standard_normal((6, 1))])
+    C = np.vstack([np.zeros((1, 6)), Cy, Cy])
+    D = np.zeros((5, 4))
+    D[0, 3], D[3, 1], D[4, 2] = 1.0, 0.1, 0.1
+    return control.ss(A, B, C, D)
+
+
+def test_oscillatory_benchmark_damping():
+    P = oscillatory_plant(0)
+    assert damping_table(P).damping[0] < 0.05
+    regions = (cone(0.15), half_plane(0.1), left_bound(30.0))
+    res = hinfmix(P, 1, 2, 2, 1, regions=regions)
+    assert res.verified, res.checks
+    cl = P.lft(res.controller, nu=1, ny=2)
+    assert damping_table(cl).damping[0] > 0.15
+    assert control.norm(cl[0, :], "inf") <= res.gamma * (1 + 1e-6)
+    assert control.norm(cl[1:, :], 2) <= res.nu * (1 + 1e-6)
+    assert res.cond_I_minus_XY < 1e-2 * res.cond_I_minus_XY_opt
+    assert set(res.checks) == {
+        "stable",
+        "hinf <= gamma",
+        "h2 <= nu",
+        *(f"region {r.name}" for r in regions),
+    }
+
+
+def test_no_backoff_returns_the_optimum():
+    P = regular_plant(2)
+    res = hinfsyn_lmi(P, 1, 1, backoff=0.0)
+    assert res.gamma == res.gamma_opt
+    assert res.cond_I_minus_XY == res.cond_I_minus_XY_opt
+    assert res.extra["used_stage"] == 1
+    assert res.checks["hinf <= gamma"] == (res.hinf_achieved <= res.gamma * (1 + 1e-6))
 
 
 # ---------------------------------------------------------------------------------------------

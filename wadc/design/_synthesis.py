@@ -128,6 +128,11 @@ class SynthesisResult:
         Wall-clock time of all solves (s).
     iterations : int
         Interior-point iterations summed over the solves (0 if unknown).
+    extra : dict
+        Diagnostics: ``stage1_status``, ``stage2_status``, ``used_stage`` (1: the optimum was
+        returned because the backed-off design failed verification or could not be solved;
+        2: the backed-off design), ``separation_t`` (the centring objective),
+        ``D2_closed_loop_max`` (largest entry of the H2 channel's closed-loop feedthrough).
     """
 
     controller: control.StateSpace
