@@ -1,0 +1,513 @@
+"""MCAP recording of the node graph in the form ROS 2 tools read (``ros2`` profile).
+
+Every message is stored as the exact CDR bytes that travelled on DDS, on a channel with message
+encoding ``cdr`` whose schema (encoding ``ros2msg``, one per type) is the ``.msg`` text with its
+dependencies. The file is chunked with a modest chunk size and flushed after every chunk (and at
+least every ``flush_interval_s``), so a crash loses at most the chunk in progress. At
+:meth:`McapRecorder.close` the summary with the Statistics record is written, which is what
+``ros2 bag play`` needs to play a bare ``.mcap``. Metadata records describe the scenario and the
+software versions; attachments hold the scenario and controller files.
+
+The files are readable by rosbags' ``AnyReader``, mcap-ros2-support's ``read_ros2_messages`` and
+:func:`read_recording`.
+"""
+
+from __future__ import annotations
+
+import json
+import mimetypes
+import os
+import struct
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+from mcap.exceptions import McapError
+from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema, Statistics
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+from . import _msgs
+
+__all__ = [
+    "DEFAULT_CHUNK_SIZE",
+    "McapRecorder",
+    "RecordedMessage",
+    "Recording",
+    "read_recording",
+    "software_versions",
+]
+
+DEFAULT_CHUNK_SIZE = 128 * 1024
+"""Uncompressed chunk size (bytes) after which a chunk is written and flushed."""
+
+_COMPRESSION = {
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+    "none": CompressionType.NONE,
+    "": CompressionType.NONE,
+}
+
+
+class _FlushingStream:
+    """File wrapper that flushes after every write, so each finished chunk reaches the OS."""
+
+    def __init__(self, path: Path) -> None:
+        self._f: IO[bytes] = open(path, "wb")  # noqa: SIM115 - closed in close()
+
+    def write(self, data: bytes) -> int:
+        n = self._f.write(data)
+        self._f.flush()
+        return n
+
+    def tell(self) -> int:
+        return self._f.tell()
+
+    def flush(self) -> None:
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def software_versions() -> dict[str, str]:
+    """Return the versions of the packages that shape a recording.
+
+    Returns
+    -------
+    dict of str to str
+        Distribution name to version (``"unknown"`` if not installed), plus ``python``.
+    """
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for dist in ("wadc", "cyclonedds", "rosbags", "mcap", "mcap-ros2-support", "numpy", "scipy"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            out[dist] = "unknown"
+    return out
+
+
+def _stringify(value: Any) -> str:
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, sort_keys=True, default=str)
+
+
+def _media_type(name: str) -> str:
+    ext = Path(name).suffix.lower()
+    known = {
+        ".json": "application/json",
+        ".toml": "application/toml",
+        ".yaml": "application/yaml",
+        ".yml": "application/yaml",
+        ".csv": "text/csv",
+        ".txt": "text/plain",
+        ".msg": "text/plain",
+    }
+    return known.get(ext) or mimetypes.guess_type(name)[0] or "application/octet-stream"
+
+
+class McapRecorder:
+    """Write a ROS 2 MCAP recording from serialized CDR messages.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Output ``.mcap`` file (overwritten).
+    metadata : dict, optional
+        Either ``{record_name: {key: value}}`` (one Metadata record each) or a flat
+        ``{key: value}`` (one record named ``"wadc"``). Non-string values are stored as JSON.
+        A record ``"software"`` with :func:`software_versions` is always added unless given.
+    attachments : dict of str to bytes, optional
+        Files to attach (for example ``{"scenario.toml": ..., "C1.json": ...}``); the media type
+        is guessed from the name.
+    chunk_size : int
+        Uncompressed chunk size (bytes).
+    compression : {"zstd", "lz4", "none"}
+        Chunk compression.
+    flush_interval_s : float or None
+        Also close the current chunk when this much wall-clock time has passed since the last
+        flush (bounds what a crash can lose at slow message rates). None disables.
+    library : str
+        Writer identification in the MCAP header.
+
+    Examples
+    --------
+    >>> with McapRecorder("run.mcap", {"scenario": {"name": "f1"}}) as rec:  # doctest: +SKIP
+    ...     rec.write("/wadc/pmu/16", "wadc_interfaces/msg/PhasorFrame", cdr, t_ns, t_ns)
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        metadata: dict[str, Any] | None = None,
+        attachments: dict[str, bytes] | None = None,
+        *,
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        compression: str = "zstd",
+        flush_interval_s: float | None = 1.0,
+        library: str | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self._lock = threading.Lock()
+        self._stream = _FlushingStream(self.path)
+        self._writer = Writer(
+            self._stream,  # type: ignore[arg-type]
+            chunk_size=chunk_size,
+            compression=_COMPRESSION[compression.lower()],
+        )
+        versions = software_versions()
+        self._writer.start(
+            profile="ros2", library=library or f"wadc {versions.get('wadc', 'unknown')} (mcap)"
+        )
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, tuple[int, str]] = {}
+        self._sequence: dict[int, int] = {}
+        self._flush_interval_s = flush_interval_s
+        self._last_flush = time.monotonic()
+        self._closed = False
+        self.message_count = 0
+
+        records = self._metadata_records(metadata or {})
+        records.setdefault("software", {k: str(v) for k, v in versions.items()})
+        for name, data in records.items():
+            self._writer.add_metadata(name, data)
+        now = time.time_ns()
+        for name, blob in (attachments or {}).items():
+            self._writer.add_attachment(
+                create_time=now,
+                log_time=now,
+                name=name,
+                media_type=_media_type(name),
+                data=bytes(blob),
+            )
+
+    @staticmethod
+    def _metadata_records(metadata: dict[str, Any]) -> dict[str, dict[str, str]]:
+        if metadata and all(isinstance(v, dict) for v in metadata.values()):
+            return {
+                str(name): {str(k): _stringify(v) for k, v in rec.items()}
+                for name, rec in metadata.items()
+            }
+        if not metadata:
+            return {}
+        return {"wadc": {str(k): _stringify(v) for k, v in metadata.items()}}
+
+    # ---- schemas and channels ---------------------------------------------------------------
+    def _schema_id(self, type_name: str) -> int:
+        sid = self._schemas.get(type_name)
+        if sid is None:
+            sid = self._writer.register_schema(
+                name=type_name,
+                encoding="ros2msg",
+                data=_msgs.msgdef_text(type_name).encode(),
+            )
+            self._schemas[type_name] = sid
+        return sid
+
+    def add_channel(self, topic: str, type_name: str) -> int:
+        """Register a topic (done implicitly by :meth:`write`).
+
+        Parameters
+        ----------
+        topic : str
+            Fully qualified ROS topic name.
+        type_name : str
+            ROS type name of the messages (any spelling; stored as ``pkg/msg/T``).
+
+        Returns
+        -------
+        int
+            The MCAP channel id.
+
+        Raises
+        ------
+        ValueError
+            If the topic was registered with another type.
+        """
+        type_name = _msgs.normalize_type_name(type_name)
+        with self._lock:
+            return self._channel_id_locked(topic, type_name)
+
+    def _channel_id_locked(self, topic: str, type_name: str) -> int:
+        have = self._channels.get(topic)
+        if have is not None:
+            if have[1] != type_name:
+                msg = f"topic {topic} is recorded with type {have[1]}, not {type_name}"
+                raise ValueError(msg)
+            return have[0]
+        cid = self._writer.register_channel(
+            topic=topic,
+            message_encoding="cdr",
+            schema_id=self._schema_id(type_name),
+            metadata={"topic_type_hash": _msgs.type_hash(type_name)},
+        )
+        self._channels[topic] = (cid, type_name)
+        self._sequence[cid] = 0
+        return cid
+
+    # ---- writing ----------------------------------------------------------------------------
+    def write(
+        self,
+        topic: str,
+        type_name: str,
+        cdr_bytes: bytes | bytearray | memoryview,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+    ) -> None:
+        """Append one serialized message.
+
+        Parameters
+        ----------
+        topic : str
+            Fully qualified ROS topic name.
+        type_name : str
+            ROS type name (``pkg/msg/T``).
+        cdr_bytes : bytes-like
+            The message exactly as serialized on DDS (encapsulation header included).
+        log_time_ns : int
+            Time the message was received by the recorder (ns).
+        publish_time_ns : int, optional
+            Time the message was published (ns); defaults to ``log_time_ns``.
+        """
+        type_name = _msgs.normalize_type_name(type_name)
+        with self._lock:
+            if self._closed:
+                msg = "recorder is closed"
+                raise RuntimeError(msg)
+            cid = self._channel_id_locked(topic, type_name)
+            seq = self._sequence[cid]
+            self._sequence[cid] = seq + 1
+            self._writer.add_message(
+                channel_id=cid,
+                log_time=int(log_time_ns),
+                data=bytes(cdr_bytes),
+                publish_time=int(log_time_ns if publish_time_ns is None else publish_time_ns),
+                sequence=seq,
+            )
+            self.message_count += 1
+            if (
+                self._flush_interval_s is not None
+                and time.monotonic() - self._last_flush >= self._flush_interval_s
+            ):
+                self._flush_locked()
+
+    def write_message(
+        self, topic: str, msg: Any, log_time_ns: int, publish_time_ns: int | None = None
+    ) -> None:
+        """Serialize an IdlStruct message with :func:`~wadc_ros._msgs.to_cdr` and append it.
+
+        Parameters
+        ----------
+        topic : str
+            Fully qualified ROS topic name.
+        msg : IdlStruct
+            The message.
+        log_time_ns, publish_time_ns : int
+            As in :meth:`write`.
+        """
+        self.write(topic, _msgs.ros_type_name(msg), _msgs.to_cdr(msg), log_time_ns, publish_time_ns)
+
+    def write_sample(self, subscription: Any, sample: Any, log_time_ns: int | None = None) -> None:
+        """Append a :class:`~wadc_ros._transport.RawSample` taken from a subscription.
+
+        Parameters
+        ----------
+        subscription : Subscription
+            The subscription it came from (gives topic and type).
+        sample : RawSample
+            The sample.
+        log_time_ns : int, optional
+            Log time (ns); defaults to the sample's reception time.
+        """
+        self.write(
+            subscription.topic,
+            subscription.type_name,
+            sample.data,
+            sample.reception_time_ns if log_time_ns is None else log_time_ns,
+            sample.source_timestamp_ns,
+        )
+
+    def add_metadata(self, name: str, data: dict[str, Any]) -> None:
+        """Add a Metadata record (values that are not strings are stored as JSON)."""
+        with self._lock:
+            self._writer.add_metadata(name, {str(k): _stringify(v) for k, v in data.items()})
+
+    def _flush_locked(self) -> None:
+        self._writer.flush()
+        self._last_flush = time.monotonic()
+
+    def flush(self) -> None:
+        """Close the current chunk and write it to the file now."""
+        with self._lock:
+            if not self._closed:
+                self._flush_locked()
+
+    def close(self) -> None:
+        """Write the summary (schemas, channels, Statistics, indexes) and close the file."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._writer.finish()
+            self._stream.close()
+
+    def __enter__(self) -> McapRecorder:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RecordedMessage:
+    """One message of a recording.
+
+    Attributes
+    ----------
+    topic, type_name : str
+        Channel topic and ROS type name.
+    data : bytes
+        The CDR bytes as recorded.
+    log_time_ns, publish_time_ns : int
+        MCAP log and publish times (ns).
+    sequence : int
+        Per-channel sequence number.
+    """
+
+    topic: str
+    type_name: str
+    data: bytes
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+
+    def decode(self) -> Any:
+        """Deserialize into the IdlStruct message (see :func:`~wadc_ros._msgs.from_cdr`)."""
+        return _msgs.from_cdr(self.type_name, self.data)
+
+
+@dataclass
+class Recording:
+    """Contents of an MCAP recording, as returned by :func:`read_recording`.
+
+    Attributes
+    ----------
+    profile, library : str
+        From the MCAP header.
+    schemas : dict of str to str
+        Type name to schema text.
+    schema_encodings : dict of str to str
+        Type name to schema encoding.
+    channels : dict of str to str
+        Topic to type name.
+    message_encodings : dict of str to str
+        Topic to message encoding.
+    channel_metadata : dict of str to dict
+        Topic to channel metadata.
+    messages : list of RecordedMessage
+        In log-time order.
+    metadata : dict of str to dict
+        Metadata records by name.
+    attachments : dict of str to bytes
+        Attachments by name.
+    attachment_media_types : dict of str to str
+        Attachments' media types.
+    statistics : mcap.records.Statistics or None
+        The Statistics record (None if the file was not finished).
+    truncated : bool
+        True if the file ended early (no footer: the writer did not finish).
+    """
+
+    profile: str
+    library: str
+    schemas: dict[str, str] = field(default_factory=dict)
+    schema_encodings: dict[str, str] = field(default_factory=dict)
+    channels: dict[str, str] = field(default_factory=dict)
+    message_encodings: dict[str, str] = field(default_factory=dict)
+    channel_metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    messages: list[RecordedMessage] = field(default_factory=list)
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)
+    attachments: dict[str, bytes] = field(default_factory=dict)
+    attachment_media_types: dict[str, str] = field(default_factory=dict)
+    statistics: Statistics | None = None
+    truncated: bool = False
+
+    def on_topic(self, topic: str) -> list[RecordedMessage]:
+        """Messages recorded on one topic."""
+        return [m for m in self.messages if m.topic == topic]
+
+
+def read_recording(path: str | os.PathLike[str]) -> Recording:
+    """Read a recording written by :class:`McapRecorder` (or any ``ros2`` MCAP file).
+
+    The file is read sequentially, so a file cut short by a crash can be read too: every
+    complete chunk is returned and :attr:`Recording.truncated` is set.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The ``.mcap`` file.
+
+    Returns
+    -------
+    Recording
+        Header, schemas, channels, all messages (raw CDR, in log-time order), metadata,
+        attachments and statistics.
+    """
+    rec = Recording(profile="", library="")
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    with open(path, "rb") as f:
+        records = StreamReader(f, record_size_limit=None).records
+        while True:
+            try:
+                record = next(records)
+            except StopIteration:
+                break
+            except (McapError, EOFError, ValueError, struct.error):
+                rec.truncated = True
+                break
+            if isinstance(record, Header):
+                rec.profile, rec.library = record.profile, record.library
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+                schema = schemas.get(record.schema_id)
+                type_name = schema.name if schema is not None else ""
+                rec.channels[record.topic] = type_name
+                rec.message_encodings[record.topic] = record.message_encoding
+                rec.channel_metadata[record.topic] = dict(record.metadata)
+                if schema is not None:
+                    rec.schemas[type_name] = schema.data.decode()
+                    rec.schema_encodings[type_name] = schema.encoding
+            elif isinstance(record, Message):
+                channel = channels[record.channel_id]
+                rec.messages.append(
+                    RecordedMessage(
+                        channel.topic,
+                        rec.channels[channel.topic],
+                        bytes(record.data),
+                        record.log_time,
+                        record.publish_time,
+                        record.sequence,
+                    )
+                )
+            elif isinstance(record, Metadata):
+                rec.metadata[record.name] = dict(record.metadata)
+            elif isinstance(record, Attachment):
+                rec.attachments[record.name] = bytes(record.data)
+                rec.attachment_media_types[record.name] = record.media_type
+            elif isinstance(record, Statistics):
+                rec.statistics = record
+    rec.messages.sort(key=lambda m: m.log_time_ns)
+    return rec
