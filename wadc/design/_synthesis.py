@@ -41,7 +41,7 @@ import math
 import time
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import control
 import cvxpy as cp
@@ -77,7 +77,9 @@ class SynthesisInfeasible(RuntimeError):
         Names of the smallest constraint sets found infeasible (each entry is one set, e.g.
         ``"region 'damping > 0.15'"`` or ``"H-inf (gamma <= 0.5) + H2 (nu <= 0.1)"``).
     status : str
-        Solver status of the full problem.
+        Solver status of the full problem. Only ``"infeasible"`` is a certificate;
+        ``"infeasible_inaccurate"`` or a solver error may also come from a feasible but
+        numerically ill-conditioned problem (the message says so).
     """
 
     def __init__(self, message: str, failing: tuple[str, ...] = (), status: str = "") -> None:
@@ -514,6 +516,7 @@ def hinfmix(
     solver: str = "CLARABEL",
     solver_options: dict | None = None,
     scale: bool = True,
+    retry: bool = True,
     warn: bool = True,
 ) -> SynthesisResult:
     """Mixed H2/H-infinity output feedback with regional pole placement (LMI, like ``hinfmix``).
@@ -548,6 +551,9 @@ def hinfmix(
         Extra keyword arguments for ``cvxpy.Problem.solve``.
     scale : bool, optional
         Scale states, ``u`` and ``y`` before the solve (recommended).
+    retry : bool, optional
+        If the design fails re-verification, solve once more with the other ``scale`` and
+        keep that design if it passes (``extra["retried_with_scale"]``).
     warn : bool, optional
         Emit :class:`SynthesisVerificationWarning` if a re-verification check fails.
 
@@ -574,6 +580,60 @@ def hinfmix(
     bounds are conservative for the mixed problem; for a single objective without regions the
     optimum equals the Riccati-based optimum (``control.hinfsyn`` / ``control.h2syn``).
     """
+    kw = dict(
+        regions=tuple(regions),
+        objective=objective,
+        gamma_max=gamma_max,
+        nu_max=nu_max,
+        backoff=backoff,
+        solver=solver,
+        solver_options=solver_options,
+    )
+    res = _hinfmix_once(plant, n_zinf, n_z2, n_y, n_u, scale=scale, **kw)
+    if not res.verified and retry:
+        # Reconstruction is sensitive to the coordinates: try the other state scaling once.
+        try:
+            other = _hinfmix_once(plant, n_zinf, n_z2, n_y, n_u, scale=not scale, **kw)
+        except SynthesisInfeasible:
+            other = None
+        if other is not None and other.verified:
+            other.extra["retried_with_scale"] = not scale
+            other.extra["first_attempt_checks"] = dict(res.checks)
+            res = other
+    if warn and not res.verified:
+        failed = [k for k, v in res.checks.items() if not v]
+        warnings.warn(
+            f"hinfmix: reconstructed controller fails re-verification: {failed}",
+            SynthesisVerificationWarning,
+            stacklevel=2,
+        )
+    if warn and res.extra.get("used_stage") == 1 and backoff > 0.0:
+        warnings.warn(
+            "hinfmix: back-off solve unusable "
+            f"({res.extra.get('stage2_failed_checks')}); returning the optimum",
+            SynthesisVerificationWarning,
+            stacklevel=2,
+        )
+    return res
+
+
+def _hinfmix_once(
+    plant: control.StateSpace,
+    n_zinf: int,
+    n_z2: int,
+    n_y: int,
+    n_u: int,
+    *,
+    regions: tuple[LmiRegion, ...],
+    objective: tuple[float, float],
+    gamma_max: float | None,
+    nu_max: float | None,
+    backoff: float,
+    solver: str,
+    solver_options: dict | None,
+    scale: bool,
+) -> SynthesisResult:
+    """One attempt of :func:`hinfmix` with a fixed state-scaling choice."""
     p = _partition(plant, n_zinf, n_z2, n_y, n_u)
     a, b = (float(v) for v in objective)
     if n_zinf and a <= 0.0 and gamma_max is None:
@@ -593,41 +653,89 @@ def hinfmix(
     g2max = None if gamma_max is None else float(gamma_max) ** 2
     s2max = None if nu_max is None else float(nu_max) ** 2
 
+    # Performance outputs are divided by cz = (c_inf, c_2) inside the LMIs (z_s = z / c), which
+    # divides the norms by c; the LMI variables are then gamma_s^2 = gamma^2 / c_inf^2, etc.
+    cz = [1.0, 1.0]
+
     def build(g_bound, s_bound):
-        lm = _Lmis(ps, n_zinf, n_z2)
+        """LMIs for the current output scaling; bounds on gamma^2 and nu^2 in true units."""
+        pz = replace(
+            ps,
+            C1=ps.C1 / cz[0],
+            D11=ps.D11 / cz[0],
+            D12=ps.D12 / cz[0],
+            C2=ps.C2 / cz[1],
+            D22=ps.D22 / cz[1],
+        )
+        lm = _Lmis(pz, n_zinf, n_z2)
         cons = lm.base()
         if n_zinf:
-            cons += lm.hinf(g_bound)
+            cons += lm.hinf(None if g_bound is None else g_bound / cz[0] ** 2)
         if n_z2:
-            cons += lm.h2(s_bound)
+            cons += lm.h2(None if s_bound is None else s_bound / cz[1] ** 2)
         for reg in regions:
             cons += lm.region(reg)
         return lm, cons
 
+    def bounds(lm) -> tuple[float, float]:
+        """(gamma, nu) of a solution in true units."""
+        g = cz[0] * math.sqrt(max(float(lm.g.value), 0.0)) if n_zinf else math.nan
+        s = cz[1] * math.sqrt(max(float(lm.s.value), 0.0)) if n_z2 else math.nan
+        return g, s
+
+    def stage1():
+        lm, cons = build(g2max, s2max)
+        wa = a * cz[0] ** 2 if n_zinf else 0.0
+        wb = b * cz[1] ** 2 if n_z2 else 0.0
+        norm = max(wa + wb, 1e-300)
+        obj = 0
+        if n_zinf and a > 0:
+            obj = obj + (wa / norm) * lm.g
+        if n_z2 and b > 0:
+            obj = obj + (wb / norm) * lm.s
+        prob = cp.Problem(cp.Minimize(obj), cons)
+        return (lm, *_solve(prob, solver, opts))
+
+    extra: dict = {"used_stage": 1}
     # Stage 1: the optimum.
-    lm, cons = build(g2max, s2max)
-    obj = 0
-    if n_zinf and a > 0:
-        obj = obj + a * lm.g
-    if n_z2 and b > 0:
-        obj = obj + b * lm.s
-    prob = cp.Problem(cp.Minimize(obj), cons)
-    status, t_total, iters = _solve(prob, solver, opts)
+    lm, status, t_total, iters = stage1()
+    if status not in _OK:
+        # A large optimum (gamma^2 of 1e6, say) can make the solver fail although the LMIs are
+        # feasible: find a feasible point, normalise z by its bounds and solve again.
+        lmf, consf = build(g2max, s2max)
+        statusf, dtf, itf = _solve(cp.Problem(cp.Minimize(0), consf), solver, opts)
+        t_total += dtf
+        iters += itf
+        if statusf in _OK:
+            gf, sf = bounds(lmf)
+            cz[0] = max(gf, 1e-12) if n_zinf else 1.0
+            cz[1] = max(sf, 1e-12) if n_z2 else 1.0
+            extra["z_scaling"] = tuple(cz)
+            extra["stage1_unscaled_status"] = status
+            lm, status, dt1, it1 = stage1()
+            t_total += dt1
+            iters += it1
     if status not in _OK:
         failing = _diagnose(ps, n_zinf, n_z2, regions, g2max, s2max, solver, opts)
+        certain = status == "infeasible"
+        what = (
+            "LMI specification infeasible"
+            if certain
+            else "no LMI solution found (the solver did not certify infeasibility: the "
+            "problem may be feasible but numerically ill-conditioned)"
+        )
         raise SynthesisInfeasible(
-            f"hinfmix: LMI specification infeasible (solver status {status!r}); "
-            f"infeasible constraint set(s): {'; '.join(failing)}",
+            f"hinfmix: {what} (solver status {status!r}); "
+            f"constraint set(s) found infeasible when re-solved alone: {'; '.join(failing)}",
             failing,
             status,
         )
-    g_opt = math.sqrt(max(float(lm.g.value), 0.0)) if n_zinf else math.nan
-    n_opt = math.sqrt(max(float(lm.s.value), 0.0)) if n_z2 else math.nan
+    g_opt, n_opt = bounds(lm)
     fix_d2 = bool(n_z2 and np.any(ps.D22 != 0.0) and np.any(ps.Dy1 != 0.0))
     ctx = (plant, ps, Tu, Ty, n_zinf, n_z2, n_y, n_u, regions, fix_d2)
     cand1 = _candidate(lm, g_opt, n_opt, status, ctx)
     chosen = cand1
-    extra: dict = {"stage1_status": status, "used_stage": 1}
+    extra["stage1_status"] = status
 
     # Stage 2: back off from the optimum and centre the Lyapunov matrix.
     if backoff > 0.0:
@@ -651,8 +759,7 @@ def hinfmix(
         iters += it2
         extra["stage2_status"] = status2
         if status2 in _OK and lm2.X.value is not None:
-            g2 = math.sqrt(max(float(lm2.g.value), 0.0)) if n_zinf else math.nan
-            n2 = math.sqrt(max(float(lm2.s.value), 0.0)) if n_z2 else math.nan
+            g2, n2 = bounds(lm2)
             cand2 = _candidate(lm2, g2, n2, status2, ctx)
             extra["separation_t"] = float(tvar.value)
             # Prefer the backed-off design unless it fails verification and the optimum passes.
@@ -664,20 +771,6 @@ def hinfmix(
         else:
             extra["stage2_failed_checks"] = [f"solver status {status2}"]
     extra.update(chosen.pop("extra"))
-    if warn and not chosen["verified"]:
-        failed = [k for k, v in chosen["checks"].items() if not v]
-        warnings.warn(
-            f"hinfmix: reconstructed controller fails re-verification: {failed}",
-            SynthesisVerificationWarning,
-            stacklevel=2,
-        )
-    if warn and extra.get("used_stage") == 1 and backoff > 0.0:
-        warnings.warn(
-            "hinfmix: back-off solve unusable "
-            f"({extra.get('stage2_failed_checks')}); returning the optimum",
-            SynthesisVerificationWarning,
-            stacklevel=2,
-        )
     return SynthesisResult(
         gamma_opt=g_opt,
         nu_opt=n_opt,
