@@ -27,6 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Wide-area damping control: grid models, controller design, node graph.",
     )
     parser.add_argument("--version", action="version", version=f"wadc {__version__}")
+    parser.add_argument(
+        "--blas-threads", type=int, default=1, help="BLAS/LAPACK threads (default 1)"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         try:
@@ -40,13 +43,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from threadpoolctl import threadpool_limits
+
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        # The matrices here are small (hundreds of states): one BLAS thread is fastest, and a
+        # multi-threaded BLAS on a busy machine can be a hundred times slower.
+        with threadpool_limits(args.blas_threads):
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         return 130
     except (ValueError, RuntimeError, OSError, KeyError) as exc:

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from wadc.grid import _kernel as K
 from wadc.grid._case import Case
 from wadc.grid._errors import CaseError
 from wadc.grid._network import Network, make_ybus
@@ -37,7 +38,10 @@ class NetworkState:
     y_fault: np.ndarray  # fault shunt admittance per bus (pu)
     gen_rows: np.ndarray  # bus rows of the generators
     yred: np.ndarray = field(init=False)  # reduced admittance at generator buses (complex)
+    g: np.ndarray = field(init=False)  # its real part
+    b: np.ndarray = field(init=False)  # its imaginary part
     recover: np.ndarray = field(init=False)  # V_all = recover @ V_gen
+    i_from_map: np.ndarray = field(init=False)
     yf: object = field(init=False)
     yt: object = field(init=False)
 
@@ -56,10 +60,13 @@ class NetworkState:
         y_oo = y[np.ix_(other, other)]
         k = -np.linalg.solve(y_oo, y_og)  # V_other = k @ V_gen
         self.yred = y_gg + y_go @ k
+        self.g = np.ascontiguousarray(self.yred.real)
+        self.b = np.ascontiguousarray(self.yred.imag)
         rec = np.zeros((n, len(g)), dtype=complex)
         rec[g, np.arange(len(g))] = 1.0
         rec[other] = k
         self.recover = rec
+        self.i_from_map = np.asarray(self.yf @ rec)  # branch from-end currents = map @ V_gen
 
 
 @dataclass(frozen=True)
@@ -193,6 +200,7 @@ class DynamicModel:
         y_load = (net.pd - 1j * net.qd) / sb / vm**2
         self.net0 = NetworkState(net, y_load, np.zeros(net.n_bus, complex), gen_rows)
         self.x0, self.consts = self._initialise()
+        self.p, self.ix = self._pack()
 
     # ------------------------------------------------------------------ layout
     def _make_layout(self) -> StateLayout:
@@ -312,62 +320,112 @@ class DynamicModel:
         ed1[self.has_ed1] = x[lay.ed1]
         return ed1, eq1
 
+    def _pack(self) -> tuple[np.ndarray, np.ndarray]:
+        """Parameters and state offsets in the packed layout of :mod:`wadc.grid._kernel`."""
+        ng, lay, c = self.ng, self.layout, self.consts
+        p = np.zeros((ng, K.N_PARAMS))
+        ix = np.full((ng, K.N_INDEX), -1, dtype=np.int64)
+        for col, values in (
+            (K.P_H, self.h),
+            (K.P_D, self.d),
+            (K.P_RA, self.ra),
+            (K.P_XD, self.xd),
+            (K.P_XQ, self.xq),
+            (K.P_XD1, self.xd1),
+            (K.P_XQ1, self.xq1),
+            (K.P_TD01, self.td01),
+            (K.P_TQ01, self.tq01),
+            (K.P_ED1, c["ed1"]),
+            (K.P_EQ1, c["eq1"]),
+            (K.P_EFD, c["efd"]),
+            (K.P_TM, c["tm"]),
+        ):
+            p[:, col] = values
+        ix[:, K.I_DELTA] = lay.delta
+        ix[:, K.I_OMEGA] = lay.omega
+        ix[self.two_axis, K.I_EQ1] = lay.eq1
+        ix[self.has_ed1, K.I_ED1] = lay.ed1
+        ex = self.exc_gen
+        for col, values in (
+            (K.P_KA, self.ka),
+            (K.P_TA, self.ta),
+            (K.P_KE, self.ke),
+            (K.P_TE, self.te),
+            (K.P_KF, self.kf),
+            (K.P_TF, self.tf),
+            (K.P_VRMAX, self.vrmax),
+            (K.P_VRMIN, self.vrmin),
+            (K.P_TR, self.tr),
+            (K.P_AX, self.ax),
+            (K.P_BX, self.bx),
+            (K.P_VREF, c["vref"]),
+        ):
+            p[ex, col] = values
+        ix[ex, K.I_EFD] = lay.efd
+        ix[ex, K.I_VR] = lay.vr
+        ix[ex, K.I_RF] = lay.rf
+        ix[ex[self.tr_exc], K.I_VM] = lay.vm
+        gv = self.gov_gen
+        for col, values in (
+            (K.P_R, self.gov_r),
+            (K.P_T1, self.gov_t1),
+            (K.P_T2, self.gov_t2),
+            (K.P_T3, self.gov_t3),
+            (K.P_VMAX, self.gov_vmax),
+            (K.P_VMIN, self.gov_vmin),
+            (K.P_DT, self.gov_dt),
+            (K.P_PREF, c["pref"]),
+        ):
+            p[gv, col] = values
+        ix[gv, K.I_PV] = lay.pv
+        ix[gv, K.I_PT] = lay.pt
+        ps = self.pss_gen
+        for col, values in (
+            (K.P_KP, self.pss_k),
+            (K.P_TW, self.pss_tw),
+            (K.P_L1, self.pss_t1),
+            (K.P_L2, self.pss_t2),
+            (K.P_L3, self.pss_t3),
+            (K.P_L4, self.pss_t4),
+            (K.P_VSMAX, self.pss_max),
+            (K.P_VSMIN, self.pss_min),
+        ):
+            p[ps, col] = values
+        ix[ps, K.I_XW] = lay.xw
+        ix[ps, K.I_X1] = lay.x1
+        ix[ps, K.I_X2] = lay.x2
+        return p, ix
+
+    def algebraic_array(self, x: np.ndarray, ns: NetworkState | None = None) -> np.ndarray:
+        """The algebraic solution in the packed layout (rows: generators; columns ``A_*``)."""
+        ns = ns or self.net0
+        alg = np.empty((self.ng, K.N_ALG))
+        K.solve_network(x, self.p, self.ix, ns.g, ns.b, alg)
+        return alg
+
     def algebraic(self, x: np.ndarray, ns: NetworkState | None = None) -> dict[str, np.ndarray]:
         """Solve the stator and network equations for a state.
 
         Returns generator-bus voltages ``v`` (complex, network frame), currents ``i`` injected
-        into the network, and ``vd, vq, id, iq`` in each machine's dq frame.
+        into the network, ``vd, vq, id, iq`` in each machine's dq frame, and ``ed1, eq1``.
         """
-        ns = ns or self.net0
-        ng = self.ng
-        delta = x[self.layout.delta]
-        ed1, eq1 = self.internal_emf(x)
-        s, c = np.sin(delta), np.cos(delta)
-        # [Vd; Vq] = R [vr; vi],  R = [[s, -c], [c, s]];  same for currents.
-        # Stator: R V + Z R I = E',  Z = [[ra, -x'q], [x'd, ra]];  I = Yred V.
-        yr = ns.yred
-        g, b = yr.real, yr.imag
-        # Real form of Yred acting on [vr; vi]: ir = G vr - B vi; ii = B vr + G vi.
-        ra, xd1, xq1 = self.ra, self.xd1, self.xq1
-        # Z R rows: row d = [ra*s - xq1*c, -ra*c - xq1*s]; row q = [xd1*s + ra*c, -xd1*c + ra*s]
-        zr_dr = ra * s - xq1 * c
-        zr_di = -ra * c - xq1 * s
-        zr_qr = xd1 * s + ra * c
-        zr_qi = -xd1 * c + ra * s
-        m = np.empty((2 * ng, 2 * ng))
-        # d rows: s*vr - c*vi + zr_dr * ir + zr_di * ii
-        m[:ng, :ng] = zr_dr[:, None] * g + zr_di[:, None] * b
-        m[:ng, ng:] = -zr_dr[:, None] * b + zr_di[:, None] * g
-        m[ng:, :ng] = zr_qr[:, None] * g + zr_qi[:, None] * b
-        m[ng:, ng:] = -zr_qr[:, None] * b + zr_qi[:, None] * g
-        idx = np.arange(ng)
-        m[idx, idx] += s
-        m[idx, ng + idx] -= c
-        m[ng + idx, idx] += c
-        m[ng + idx, ng + idx] += s
-        sol = np.linalg.solve(m, np.r_[ed1, eq1])
-        v = sol[:ng] + 1j * sol[ng:]
-        i = yr @ v
-        rot = 1j * np.exp(-1j * delta)
-        vdq, idq = rot * v, rot * i
+        a = self.algebraic_array(x, ns)
         return {
-            "v": v,
-            "i": i,
-            "vd": vdq.real,
-            "vq": vdq.imag,
-            "id": idq.real,
-            "iq": idq.imag,
-            "ed1": ed1,
-            "eq1": eq1,
+            "v": a[:, K.A_VR] + 1j * a[:, K.A_VI],
+            "i": a[:, K.A_IR] + 1j * a[:, K.A_II],
+            "vd": a[:, K.A_VD],
+            "vq": a[:, K.A_VQ],
+            "id": a[:, K.A_ID],
+            "iq": a[:, K.A_IQ],
+            "ed1": a[:, K.A_ED1],
+            "eq1": a[:, K.A_EQ1],
         }
 
-    # ----------------------------------------------------------- derivatives
     def f(
         self,
         x: np.ndarray,
         u: np.ndarray | None = None,
         ns: NetworkState | None = None,
-        alg: dict[str, np.ndarray] | None = None,
         hold_at_limits: bool = True,
     ) -> np.ndarray:
         """State derivatives ``dx/dt``.
@@ -381,82 +439,22 @@ class DynamicModel:
             generator]`` (pu, system base); zero when omitted.
         ns : NetworkState, optional
             Network (faults, outages); the pre-disturbance network when omitted.
-        alg : dict, optional
-            Algebraic solution for ``x`` if already computed.
         hold_at_limits : bool
             Zero the derivative of a limited state (regulator output, valve position) that sits
             at its limit and is pushed outwards (non-windup limiter). The implicit integrator
-            turns this off inside its Newton iterations and projects the states onto their
-            limits instead. Algebraic limits (PSS output) always apply.
+            turns this off inside its Newton iterations and holds such states with an active
+            set instead. Algebraic limits (PSS output) always apply.
         """
-        ng = self.ng
-        lay = self.layout
-        if alg is None:
-            alg = self.algebraic(x, ns)
-        id_, iq = alg["id"], alg["iq"]
-        ed1, eq1 = alg["ed1"], alg["eq1"]
-        omega = x[lay.omega]
-        dw = omega - 1.0
-        c = self.consts
-        efd = c["efd"].copy()
-        efd[self.exc_gen] = x[lay.efd]
-        tm = c["tm"].copy()
-        vref_mod = np.zeros(ng) if u is None else u[:ng]
-        tm_mod = np.zeros(ng) if u is None else u[ng:]
+        ns = ns or self.net0
+        u = self._u0 if u is None else np.ascontiguousarray(u, dtype=float)
         dx = np.empty_like(x)
-        if len(self.gov_gen):
-            gv = self.gov_gen
-            pv, pt = x[lay.pv], x[lay.pt]
-            dpv = (c["pref"] - dw[gv] / self.gov_r - pv) / self.gov_t1
-            if hold_at_limits:
-                dpv = np.where((pv >= self.gov_vmax) & (dpv > 0), 0.0, dpv)
-                dpv = np.where((pv <= self.gov_vmin) & (dpv < 0), 0.0, dpv)
-            dx[lay.pv] = dpv
-            dx[lay.pt] = (pv - pt) / self.gov_t3
-            tm[gv] = pt + self.gov_t2 / self.gov_t3 * (pv - pt) - self.gov_dt * dw[gv]
-        tm = tm + tm_mod
-        te = ed1 * id_ + eq1 * iq + (self.xq1 - self.xd1) * id_ * iq
-        dx[lay.delta] = self.omega_b * dw
-        dx[lay.omega] = (tm - te - self.d * dw) / (2 * self.h)
-        ta = self.two_axis
-        dx[lay.eq1] = (-eq1[ta] - (self.xd[ta] - self.xd1[ta]) * id_[ta] + efd[ta]) / self.td01[ta]
-        qa = self.has_ed1
-        dx[lay.ed1] = (-ed1[qa] + (self.xq[qa] - self.xq1[qa]) * iq[qa]) / self.tq01[qa]
-        if len(self.exc_gen):
-            ex = self.exc_gen
-            vs = np.zeros(len(ex))
-            if len(self.pss_gen):
-                pg = self.pss_gen
-                xw, x1, x2 = x[lay.xw], x[lay.x1], x[lay.x2]
-                y1 = self.pss_k * dw[pg] - xw
-                dx[lay.xw] = y1 / self.pss_tw
-                y2 = x1 + self.pss_t1 / self.pss_t2 * (y1 - x1)
-                dx[lay.x1] = (y1 - x1) / self.pss_t2
-                y3 = x2 + self.pss_t3 / self.pss_t4 * (y2 - x2)
-                dx[lay.x2] = (y2 - x2) / self.pss_t4
-                y3 = np.clip(y3, self.pss_min, self.pss_max)
-                vs[self.pss_exc] = y3
-            e = x[lay.efd]
-            vr, rf = x[lay.vr], x[lay.rf]
-            vt = np.abs(alg["v"][ex])
-            vmeas = vt.copy()
-            if len(self.tr_exc):
-                vmeas[self.tr_exc] = x[lay.vm]
-                dx[lay.vm] = (vt[self.tr_exc] - x[lay.vm]) / self.tr[self.tr_exc]
-            se = self.ax * np.exp(self.bx * e)
-            dx[lay.efd] = (-(self.ke + se) * e + vr) / self.te
-            dvr = (
-                -vr
-                + self.ka * rf
-                - self.ka * self.kf / self.tf * e
-                + self.ka * (c["vref"] + vref_mod[ex] - vmeas + vs)
-            ) / self.ta
-            if hold_at_limits:
-                dvr = np.where((vr >= self.vrmax) & (dvr > 0), 0.0, dvr)
-                dvr = np.where((vr <= self.vrmin) & (dvr < 0), 0.0, dvr)
-            dx[lay.vr] = dvr
-            dx[lay.rf] = (-rf + self.kf / self.tf * e) / self.tf
+        alg = np.empty((self.ng, K.N_ALG))
+        K.rhs(x, u, self.p, self.ix, ns.g, ns.b, self.omega_b, hold_at_limits, dx, alg)
         return dx
+
+    @property
+    def _u0(self) -> np.ndarray:
+        return np.zeros(2 * self.ng)
 
     def limited_states(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Indices, lower and upper limits of the states held by non-windup limiters."""

@@ -87,12 +87,14 @@ class Network:
     gen_names: tuple[str, ...]
     source: str = "<memory>"
     _index: dict[int, int] = field(default_factory=dict, repr=False, compare=False)
+    _rows: dict[str, np.ndarray] = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         index = {int(n): i for i, n in enumerate(self.bus)}
         if len(index) != len(self.bus):
             raise CaseError(f"{self.source}: buses: duplicate bus numbers")
         object.__setattr__(self, "_index", index)
+        object.__setattr__(self, "_rows", {})
         for table, field_name, numbers in (
             ("branches", "from_bus", self.f),
             ("branches", "to_bus", self.t),
@@ -127,17 +129,26 @@ class Network:
         nums = np.atleast_1d(bus_numbers)
         return np.array([self._index[int(n)] for n in nums], dtype=int)
 
+    def _cached_rows(self, key: str, numbers: np.ndarray) -> np.ndarray:
+        rows = self._rows.get(key)
+        if rows is None:
+            rows = self._rows[key] = self.idx(numbers)
+        return rows
+
     @property
     def fi(self) -> np.ndarray:
-        return self.idx(self.f)
+        """Bus rows of the branch from ends."""
+        return self._cached_rows("f", self.f)
 
     @property
     def ti(self) -> np.ndarray:
-        return self.idx(self.t)
+        """Bus rows of the branch to ends."""
+        return self._cached_rows("t", self.t)
 
     @property
     def gen_i(self) -> np.ndarray:
-        return self.idx(self.gen_bus)
+        """Bus rows of the generators."""
+        return self._cached_rows("g", self.gen_bus)
 
     def branch_names(self) -> list[str]:
         """Names ``16_17`` of every branch, ``16_17_2`` for a second parallel branch."""

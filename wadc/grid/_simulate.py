@@ -8,14 +8,19 @@ whenever the iterations converge slowly.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg.lapack import dgetrf as _getrf
 
+from wadc.grid import _kernel as K
 from wadc.grid._events import BusFault, Event, LineFault, LineTrip, LoadStep, TorquePulse
 from wadc.grid._model import DynamicModel, NetworkState
+
+_NO_INT = np.zeros(0, dtype=np.int64)
+_NO_FLOAT = np.zeros(0)
 
 
 class SimulationDiverged(RuntimeError):
@@ -122,14 +127,17 @@ class Simulation:
         base = model.net0
         self.ns = NetworkState(base.net, base.y_load.copy(), base.y_fault.copy(), base.gen_rows)
         self._times = sorted({t for e in self.events for t in e.times()})
+        self._next_event = 0  # index into _times of the next event still ahead
         self._last_event: str = "none"
         self._lu: tuple | None = None
+        self._hist: list[tuple[np.ndarray, float]] = []  # (state, step) of the last two steps
         self._jac: np.ndarray | None = None
         self._jac_fresh = False
         self._lim_idx, self._lim_lo, self._lim_hi = model.limited_states()
         self._active = np.zeros(len(self._lim_idx), dtype=int)  # +1 at upper, -1 at lower limit
-        self._alg = model.algebraic(self.x, self.ns)
-        self._fx = model.f(self.x, self.u, self.ns, self._alg)
+        self._alg = np.empty((ng, K.N_ALG))
+        self._fx = np.empty_like(self.x)
+        self._eval(self.x, True, self._fx, self._alg)
         self.steps = 0
         self.newton_iterations = 0
         self.factorisations = 0
@@ -199,13 +207,16 @@ class Simulation:
         if changed:
             self.ns.net = net
             self.ns.update()
-            self._lu, self._jac = None, None
+            self._lu, self._jac, self._hist = None, None, []
             self._refresh()
+
+    def _eval(self, x: np.ndarray, hold: bool, dx: np.ndarray, alg: np.ndarray) -> None:
+        m = self.model
+        K.rhs(x, self.u, m.p, m.ix, self.ns.g, self.ns.b, m.omega_b, hold, dx, alg)
 
     def _refresh(self) -> None:
         self.u[self.model.ng :] = self._torque + self._ext_torque
-        self._alg = self.model.algebraic(self.x, self.ns)
-        self._fx = self.model.f(self.x, self.u, self.ns, self._alg)
+        self._eval(self.x, True, self._fx, self._alg)
 
     # ---------------------------------------------------------------- inputs
     def set_modulation(self, values: Mapping[str, float] | Sequence[float]) -> np.ndarray:
@@ -249,15 +260,18 @@ class Simulation:
 
     # ------------------------------------------------------------- stepping
     def _jacobian(self) -> np.ndarray:
-        """Finite-difference state Jacobian at the current point."""
-        m, x, n = self.model, self.x, len(self.x)
+        """Finite-difference state Jacobian at the current point (limiters not holding)."""
+        x, n = self.x, len(self.x)
         h = 1e-7 * np.maximum(1.0, np.abs(x))
         jac = np.empty((n, n))
-        f0 = m.f(x, self.u, self.ns, hold_at_limits=False)
+        f0, fp, alg = np.empty(n), np.empty(n), np.empty_like(self._alg)
+        self._eval(x, False, f0, alg)
+        xp = x.copy()
         for k in range(n):
-            xp = x.copy()
-            xp[k] += h[k]
-            jac[:, k] = (m.f(xp, self.u, self.ns, hold_at_limits=False) - f0) / h[k]
+            xp[k] = x[k] + h[k]
+            self._eval(xp, False, fp, alg)
+            jac[:, k] = (fp - f0) / h[k]
+            xp[k] = x[k]
         return jac
 
     def _factorise(self, h: float) -> None:
@@ -267,7 +281,13 @@ class Simulation:
         rows = self._lim_idx[self._active != 0]
         mat[rows] = 0.0
         mat[rows, rows] = 1.0  # a state held at its limit: x_i = limit
-        self._lu = (sla.lu_factor(mat), h)
+        lu, piv, info = _getrf(mat)
+        piv = piv.astype(np.int64)
+        if info != 0:
+            raise SimulationDiverged(
+                f"singular Newton matrix at t = {self.t:.4f} s; last event: {self._last_event}"
+            )
+        self._lu = (lu, piv, h)
         self.factorisations += 1
 
     def _step(self, h: float) -> None:
@@ -275,88 +295,115 @@ class Simulation:
 
         A limited state at its limit and pushed outwards by the unconstrained trapezoidal update
         is held there (its Newton row is replaced by ``x_i = limit``); it is released as soon as
-        the update would bring it back inside.
+        the update would bring it back inside. Newton stops when the largest residual of the
+        trapezoidal equations is below ``tol``; the factorisation of ``I - h/2 J`` is reused
+        until convergence slows down.
         """
         m = self.model
         x0, f0 = self.x, self._fx
         rhs0 = x0 + 0.5 * h * f0
         idx, lo, hi = self._lim_idx, self._lim_lo, self._lim_hi
-        dx = np.zeros_like(x0)
+        fx, alg, g = np.empty_like(x0), np.empty_like(self._alg), np.empty_like(x0)
+        # Predictor: quadratic extrapolation through the last three points on equal steps
+        # (explicit Euler after events and on a changed step).
+        hist = self._hist
+        if len(hist) == 2 and abs(hist[1][1] - h) < 1e-12 and abs(hist[0][1] - h) < 1e-12:
+            pred = 3.0 * (x0 - hist[1][0]) + hist[0][0]
+        else:
+            pred = x0 + h * f0
         for _attempt in range(6):
-            if self._lu is None or abs(self._lu[1] - h) > 1e-9 * h:
+            if self._lu is None or abs(self._lu[2] - h) > 1e-9 * h:
                 self._factorise(h)
-            lu = self._lu[0]
+            lu, piv, _ = self._lu
             active = self._active
-            held = idx[active != 0]
-            bound = np.where(active > 0, hi, lo)[active != 0]
-            x = x0 + h * f0  # explicit predictor
-            x[held] = bound
-            converged = False
-            for it in range(10):
-                fx = m.f(x, self.u, self.ns, hold_at_limits=False)
-                g = x - rhs0 - 0.5 * h * fx
-                g[held] = x[held] - bound
-                dx = sla.lu_solve(lu, -g)
-                x = x + dx
-                self.newton_iterations += 1
-                err = np.max(np.abs(dx))
-                if not np.isfinite(err):
-                    break
-                if err < self.tol:
-                    converged = it < 9
-                    break
-            if not converged:
+            if active.any():
+                held = idx[active != 0]
+                bound = np.where(active > 0, hi, lo)[active != 0]
+            else:
+                held, bound = _NO_INT, _NO_FLOAT
+            x = pred.copy()
+            it = K.trapezoidal_newton(
+                x,
+                rhs0,
+                h,
+                held,
+                bound,
+                lu,
+                piv,
+                self.u,
+                m.p,
+                m.ix,
+                self.ns.g,
+                self.ns.b,
+                m.omega_b,
+                self.tol,
+                12,
+                fx,
+                alg,
+                g,
+            )
+            if it < 0:
                 if self._jac_fresh:
                     break
                 self._jac, self._lu, self._jac_fresh = None, None, True
                 continue
+            self.newton_iterations += it
             # Update the active set: hold states that went outside, release those pulled back.
-            free_target = rhs0[idx] + 0.5 * h * fx[idx]
-            new = np.zeros_like(active)
-            new[(x[idx] > hi) | ((active > 0) & (free_target > hi))] = 1
-            new[(x[idx] < lo) | ((active < 0) & (free_target < lo))] = -1
-            if np.array_equal(new, active):
-                self.x = x
-                self._alg = m.algebraic(x, self.ns)
-                self._fx = m.f(x, self.u, self.ns, self._alg)
+            xi = x[idx]
+            if held.size or (xi > hi).any() or (xi < lo).any():
+                free_target = rhs0[idx] + 0.5 * h * fx[idx]
+                new = np.zeros_like(active)
+                new[(xi > hi) | ((active > 0) & (free_target > hi))] = 1
+                new[(xi < lo) | ((active < 0) & (free_target < lo))] = -1
+            else:
+                new = active
+            if new is active or np.array_equal(new, active):
+                fx[held] = 0.0  # held states do not move (non-windup limiter)
+                self._hist = [*self._hist[-1:], (x0, h)]
+                self.x, self._fx, self._alg = x, fx, alg
                 self._jac_fresh = False
-                if it >= 5:
+                if it >= 6:
                     self._jac, self._lu = None, None  # slow convergence: refresh next step
                 return
             self._active = new
             self._lu = None
-        worst = int(np.nanargmax(np.abs(dx))) if np.any(np.isfinite(dx)) else 0
+        worst = int(np.nanargmax(np.abs(g))) if np.any(np.isfinite(g)) else 0
         raise SimulationDiverged(
             f"simulation diverged at t = {self.t + h:.4f} s: Newton iterations did not converge; "
-            f"largest update in state {m.layout.names[worst]}; last event: {self._last_event}"
+            f"largest residual in state {self.model.layout.names[worst]}; "
+            f"last event: {self._last_event}"
         )
 
     def advance(self, t_end: float) -> None:
         """Integrate up to ``t_end`` (s), stepping exactly onto event times."""
         eps = 1e-9
+        times = self._times
         while self.t < t_end - eps:
-            grid_next = (np.floor(self.t / self.dt + 1e-6) + 1) * self.dt
+            grid_next = (math.floor(self.t / self.dt + 1e-6) + 1) * self.dt
             target = min(grid_next, t_end)
-            nxt = [te for te in self._times if self.t + eps < te < target - eps]
-            if nxt:
-                target = nxt[0]
+            while self._next_event < len(times) and times[self._next_event] <= self.t + eps:
+                self._next_event += 1
+            at_event = False
+            if self._next_event < len(times) and times[self._next_event] < target + eps:
+                target = times[self._next_event]
+                at_event = True
             self._step(target - self.t)
             self.t = target
             self.steps += 1
-            if any(abs(self.t - te) < eps for te in self._times):
+            if at_event:
                 self._apply_events_at(self.t)
 
     # ----------------------------------------------------------- measuring
     def snapshot(self) -> Snapshot:
         """Phasors and rotor quantities at the current time."""
         ns, alg, lay = self.ns, self._alg, self.model.layout
-        v_all = ns.recover @ alg["v"]
+        v_gen = alg[:, K.A_VR] + 1j * alg[:, K.A_VI]
         return Snapshot(
             t=self.t,
-            v_bus=v_all,
-            i_from=ns.yf @ v_all,
-            omega=self.x[lay.omega].copy(),
-            delta=self.x[lay.delta].copy(),
+            v_bus=ns.recover @ v_gen,
+            i_from=ns.i_from_map @ v_gen,
+            omega=self.x[lay.omega],
+            delta=self.x[lay.delta],
             modulation=self.u[: self.model.ng].copy(),
         )
 
@@ -382,16 +429,15 @@ def channel_names(model: DynamicModel) -> list[str]:
 
 def record_row(sim: Simulation) -> np.ndarray:
     """One row of channel values (see :func:`channel_names`)."""
-    m, lay = sim.model, sim.model.layout
+    m = sim.model
     snap = sim.snapshot()
-    net = sim.ns.net
     alg = sim._alg
-    pe = (alg["v"] * np.conj(alg["i"])).real
-    efd = m.consts["efd"].copy()
-    efd[m.exc_gen] = sim.x[lay.efd]
-    s_f = snap.v_bus[net.fi] * np.conj(snap.i_from)
+    pe = alg[:, K.A_VR] * alg[:, K.A_IR] + alg[:, K.A_VI] * alg[:, K.A_II]
+    efd = m.p[:, K.P_EFD].copy()
+    efd[m.exc_gen] = sim.x[m.layout.efd]
+    s_f = snap.v_bus[sim.ns.net.fi] * snap.i_from.conj()
     return np.concatenate(
-        [
+        (
             snap.delta,
             snap.omega,
             pe,
@@ -402,7 +448,7 @@ def record_row(sim: Simulation) -> np.ndarray:
             s_f.real,
             s_f.imag,
             np.abs(snap.i_from),
-        ]
+        )
     )
 
 

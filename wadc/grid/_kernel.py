@@ -1,0 +1,254 @@
+"""Compiled right-hand side of the power-system DAE (numba).
+
+The equations are written one generator at a time, as in the textbooks (Sauer & Pai 1998,
+eqs. 6.110-6.116 and 7.38-7.45; IEEE Std 421.5 for the DC1 exciter), and compiled with numba:
+the simulator evaluates them several times per time step, and interpreted NumPy spends most of
+its time dispatching small-array operations.
+
+Parameters arrive packed in a float array ``p`` (one row per generator, columns ``P_*``) and
+state offsets in an int array ``ix`` (columns ``I_*``; -1 where a generator lacks that state).
+Everything is per unit on the system base.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+# Parameter columns.
+(
+    P_H,
+    P_D,
+    P_RA,
+    P_XD,
+    P_XQ,
+    P_XD1,
+    P_XQ1,
+    P_TD01,
+    P_TQ01,
+    P_ED1,  # E'd when it is not a state
+    P_EQ1,  # E'q when it is not a state
+    P_EFD,  # field voltage when there is no exciter
+    P_TM,  # mechanical torque when there is no governor
+    P_KA,
+    P_TA,
+    P_KE,
+    P_TE,
+    P_KF,
+    P_TF,
+    P_VRMAX,
+    P_VRMIN,
+    P_TR,
+    P_AX,
+    P_BX,
+    P_VREF,
+    P_R,
+    P_T1,
+    P_T2,
+    P_T3,
+    P_VMAX,
+    P_VMIN,
+    P_DT,
+    P_PREF,
+    P_KP,
+    P_TW,
+    P_L1,
+    P_L2,
+    P_L3,
+    P_L4,
+    P_VSMAX,
+    P_VSMIN,
+) = range(41)
+N_PARAMS = 41
+
+# State-offset columns.
+(I_DELTA, I_OMEGA, I_EQ1, I_ED1, I_EFD, I_VR, I_RF, I_VM, I_PV, I_PT, I_XW, I_X1, I_X2) = range(13)
+N_INDEX = 13
+
+# Columns of the algebraic solution.
+A_VR, A_VI, A_IR, A_II, A_VD, A_VQ, A_ID, A_IQ, A_ED1, A_EQ1 = range(10)
+N_ALG = 10
+
+
+@njit(cache=True)
+def solve_network(x, p, ix, g, b, alg):  # pragma: no cover - compiled
+    """Stator and network equations for the generator-bus voltages and currents.
+
+    With ``R`` the rotation into each machine's dq frame and ``Z = [[ra, -x'q], [x'd, ra]]``:
+    ``R V + Z R I = E'`` and ``I = Y_red V``, a linear system of order ``2 ng``.
+    """
+    ng = p.shape[0]
+    m = np.zeros((2 * ng, 2 * ng))
+    rhs = np.empty(2 * ng)
+    sn = np.empty(ng)
+    cs = np.empty(ng)
+    for i in range(ng):
+        d = x[ix[i, I_DELTA]]
+        s, c = np.sin(d), np.cos(d)
+        sn[i], cs[i] = s, c
+        ed1 = x[ix[i, I_ED1]] if ix[i, I_ED1] >= 0 else p[i, P_ED1]
+        eq1 = x[ix[i, I_EQ1]] if ix[i, I_EQ1] >= 0 else p[i, P_EQ1]
+        alg[i, A_ED1], alg[i, A_EQ1] = ed1, eq1
+        rhs[i], rhs[ng + i] = ed1, eq1
+        ra, xd1, xq1 = p[i, P_RA], p[i, P_XD1], p[i, P_XQ1]
+        zdr = ra * s - xq1 * c
+        zdi = -ra * c - xq1 * s
+        zqr = xd1 * s + ra * c
+        zqi = -xd1 * c + ra * s
+        for j in range(ng):
+            gij, bij = g[i, j], b[i, j]
+            m[i, j] = zdr * gij + zdi * bij
+            m[i, ng + j] = -zdr * bij + zdi * gij
+            m[ng + i, j] = zqr * gij + zqi * bij
+            m[ng + i, ng + j] = -zqr * bij + zqi * gij
+        m[i, i] += s
+        m[i, ng + i] -= c
+        m[ng + i, i] += c
+        m[ng + i, ng + i] += s
+    sol = np.linalg.solve(m, rhs)
+    for i in range(ng):
+        vr, vi = sol[i], sol[ng + i]
+        ir = 0.0
+        ii = 0.0
+        for j in range(ng):
+            ir += g[i, j] * sol[j] - b[i, j] * sol[ng + j]
+            ii += b[i, j] * sol[j] + g[i, j] * sol[ng + j]
+        s, c = sn[i], cs[i]
+        alg[i, A_VR], alg[i, A_VI], alg[i, A_IR], alg[i, A_II] = vr, vi, ir, ii
+        alg[i, A_VD] = s * vr - c * vi
+        alg[i, A_VQ] = c * vr + s * vi
+        alg[i, A_ID] = s * ir - c * ii
+        alg[i, A_IQ] = c * ir + s * ii
+
+
+@njit(cache=True)
+def derivatives(x, u, p, ix, alg, omega_b, hold, dx):  # pragma: no cover - compiled
+    """State derivatives given the algebraic solution.
+
+    ``u`` holds the exciter voltage-reference modulation of every generator followed by its
+    mechanical-torque modulation. With ``hold`` set, a limited state (regulator output, valve
+    position) at its limit and pushed outwards has zero derivative (non-windup limiter).
+    """
+    ng = p.shape[0]
+    for k in range(ng):
+        pk = p[k]
+        io = ix[k]
+        w = x[io[I_OMEGA]]
+        dw = w - 1.0
+        id_, iq = alg[k, A_ID], alg[k, A_IQ]
+        ed1, eq1 = alg[k, A_ED1], alg[k, A_EQ1]
+        # Governor and turbine (TGOV1).
+        tm = pk[P_TM]
+        if io[I_PV] >= 0:
+            pv, pt = x[io[I_PV]], x[io[I_PT]]
+            dpv = (pk[P_PREF] - dw / pk[P_R] - pv) / pk[P_T1]
+            if hold and ((pv >= pk[P_VMAX] and dpv > 0) or (pv <= pk[P_VMIN] and dpv < 0)):
+                dpv = 0.0
+            dx[io[I_PV]] = dpv
+            dx[io[I_PT]] = (pv - pt) / pk[P_T3]
+            tm = pt + pk[P_T2] / pk[P_T3] * (pv - pt) - pk[P_DT] * dw
+        tm += u[ng + k]
+        # Swing equation.
+        te = ed1 * id_ + eq1 * iq + (pk[P_XQ1] - pk[P_XD1]) * id_ * iq
+        dx[io[I_DELTA]] = omega_b * dw
+        dx[io[I_OMEGA]] = (tm - te - pk[P_D] * dw) / (2.0 * pk[P_H])
+        # Field voltage.
+        efd = x[io[I_EFD]] if io[I_EFD] >= 0 else pk[P_EFD]
+        # Two-axis transient EMFs.
+        if io[I_EQ1] >= 0:
+            dx[io[I_EQ1]] = (-eq1 - (pk[P_XD] - pk[P_XD1]) * id_ + efd) / pk[P_TD01]
+        if io[I_ED1] >= 0:
+            dx[io[I_ED1]] = (-ed1 + (pk[P_XQ] - pk[P_XQ1]) * iq) / pk[P_TQ01]
+        if io[I_EFD] < 0:
+            continue
+        # PSS: washout and two lead-lags on the speed deviation, output limited.
+        vs = 0.0
+        if io[I_XW] >= 0:
+            xw, x1, x2 = x[io[I_XW]], x[io[I_X1]], x[io[I_X2]]
+            y1 = pk[P_KP] * dw - xw
+            dx[io[I_XW]] = y1 / pk[P_TW]
+            y2 = x1 + pk[P_L1] / pk[P_L2] * (y1 - x1)
+            dx[io[I_X1]] = (y1 - x1) / pk[P_L2]
+            y3 = x2 + pk[P_L3] / pk[P_L4] * (y2 - x2)
+            dx[io[I_X2]] = (y2 - x2) / pk[P_L4]
+            vs = min(max(y3, pk[P_VSMIN]), pk[P_VSMAX])
+        # IEEE DC1 exciter with optional voltage transducer.
+        vt = np.hypot(alg[k, A_VR], alg[k, A_VI])
+        vmeas = vt
+        if io[I_VM] >= 0:
+            vmeas = x[io[I_VM]]
+            dx[io[I_VM]] = (vt - vmeas) / pk[P_TR]
+        vr, rf = x[io[I_VR]], x[io[I_RF]]
+        se = pk[P_AX] * np.exp(pk[P_BX] * efd)
+        dx[io[I_EFD]] = (-(pk[P_KE] + se) * efd + vr) / pk[P_TE]
+        ka, kf, tf = pk[P_KA], pk[P_KF], pk[P_TF]
+        dvr = (-vr + ka * rf - ka * kf / tf * efd + ka * (pk[P_VREF] + u[k] - vmeas + vs)) / pk[
+            P_TA
+        ]
+        if hold and ((vr >= pk[P_VRMAX] and dvr > 0) or (vr <= pk[P_VRMIN] and dvr < 0)):
+            dvr = 0.0
+        dx[io[I_VR]] = dvr
+        dx[io[I_RF]] = (-rf + kf / tf * efd) / tf
+
+
+@njit(cache=True)
+def rhs(x, u, p, ix, g, b, omega_b, hold, dx, alg):  # pragma: no cover - compiled
+    """Algebraic solution and state derivatives in one call."""
+    solve_network(x, p, ix, g, b, alg)
+    derivatives(x, u, p, ix, alg, omega_b, hold, dx)
+
+
+@njit(cache=True)
+def lu_solve(lu, piv, r):  # pragma: no cover - compiled
+    """Solve ``A z = r`` in place from LAPACK ``getrf`` factors (0-based pivots)."""
+    n = r.shape[0]
+    for i in range(n):
+        j = piv[i]
+        if j != i:
+            r[i], r[j] = r[j], r[i]
+    for i in range(n):
+        acc = r[i]
+        for j in range(i):
+            acc -= lu[i, j] * r[j]
+        r[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = r[i]
+        for j in range(i + 1, n):
+            acc -= lu[i, j] * r[j]
+        r[i] = acc / lu[i, i]
+
+
+@njit(cache=True)
+def trapezoidal_newton(
+    x, rhs0, h, held, bound, lu, piv, u, p, ix, g, b, omega_b, tol, max_it, fx, alg, res
+):  # pragma: no cover - compiled
+    """Newton iterations for ``x - rhs0 - h/2 f(x) = 0`` with some states held at limits.
+
+    ``x`` holds the predictor on entry and the solution on exit; ``fx`` and ``alg`` the
+    derivatives (limiters not holding) and algebraic solution there. Returns the number of
+    linear solves, or -1 when ``max_it`` solves did not converge, -2 on a non-finite residual.
+    """
+    n = x.shape[0]
+    for i in range(held.shape[0]):
+        x[held[i]] = bound[i]
+    for it in range(max_it + 1):
+        rhs(x, u, p, ix, g, b, omega_b, False, fx, alg)
+        err = 0.0
+        for i in range(n):
+            res[i] = x[i] - rhs0[i] - 0.5 * h * fx[i]
+        for i in range(held.shape[0]):
+            res[held[i]] = x[held[i]] - bound[i]
+        for i in range(n):
+            a = abs(res[i])
+            if not a < 1e300:
+                return -2
+            if a > err:
+                err = a
+        if err < tol:
+            return it
+        if it == max_it:
+            break
+        lu_solve(lu, piv, res)
+        for i in range(n):
+            x[i] -= res[i]
+    return -1
