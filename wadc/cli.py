@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "wadc.grid._cli",
     "wadc.design._cli",
     "wadc_ros._cli",
+    "wadc_ros._cli_security",
     "wadc._cli_demo",
 )
 
