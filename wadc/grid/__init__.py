@@ -20,6 +20,7 @@ from wadc.grid._modal import ModalAnalysis, Mode, coherent_groups, eig, modal_an
 from wadc.grid._model import DynamicModel, NetworkState, build_model
 from wadc.grid._network import Network, make_ybus, network_from_matpower
 from wadc.grid._powerflow import PowerFlowDiverged, PowerFlowResult, solve_power_flow
+from wadc.grid._signal import RingdownMode, dominant_mode, matrix_pencil, settling_time
 from wadc.grid._simulate import (
     Simulation,
     SimulationDiverged,
@@ -49,6 +50,7 @@ __all__ = [
     "NetworkState",
     "PowerFlowDiverged",
     "PowerFlowResult",
+    "RingdownMode",
     "Pss",
     "Simulation",
     "SimulationDiverged",
@@ -58,16 +60,19 @@ __all__ = [
     "build_model",
     "channel_names",
     "coherent_groups",
+    "dominant_mode",
     "eig",
     "event_from_dict",
     "linearize",
     "load_case",
     "make_ybus",
+    "matrix_pencil",
     "modal_analysis",
     "network_from_matpower",
     "output_names",
     "outputs",
     "read_matpower",
     "simulate",
+    "settling_time",
     "solve_power_flow",
 ]
