@@ -67,3 +67,12 @@ def test_q_limits_switch_pv_to_pq(ieee39):
     on_limit = (res.qg >= net.qmax - 1e-6) | (res.qg <= net.qmin + 1e-6)
     assert np.all((res.qg <= net.qmax + 1e-6) | (net.bus_type[net.gen_i] == 3))
     assert on_limit.any()  # G8 is below its Qmin in MATPOWER's solution
+
+
+def test_islanding_outage_is_named(ieee39):
+    from wadc.grid import NetworkIslanded
+
+    net = ieee39.network
+    k = net.branch_index(16, 19)  # feeds buses 19, 20, 33, 34 (G4, G5)
+    with pytest.raises(NetworkIslanded, match=r"16-19 out of service: buses .*19.* with G4, G5"):
+        solve_power_flow(net.with_branch_status(k, False))

@@ -19,7 +19,13 @@ from wadc.grid._matpower import read_matpower
 from wadc.grid._modal import ModalAnalysis, Mode, coherent_groups, eig, modal_analysis
 from wadc.grid._model import DynamicModel, NetworkState, build_model
 from wadc.grid._network import Network, make_ybus, network_from_matpower
-from wadc.grid._powerflow import PowerFlowDiverged, PowerFlowResult, solve_power_flow
+from wadc.grid._powerflow import (
+    NetworkIslanded,
+    PowerFlowDiverged,
+    PowerFlowResult,
+    islands,
+    solve_power_flow,
+)
 from wadc.grid._signal import RingdownMode, dominant_mode, matrix_pencil, settling_time
 from wadc.grid._simulate import (
     Simulation,
@@ -47,6 +53,7 @@ __all__ = [
     "ModalAnalysis",
     "Mode",
     "Network",
+    "NetworkIslanded",
     "NetworkState",
     "PowerFlowDiverged",
     "PowerFlowResult",
@@ -63,6 +70,7 @@ __all__ = [
     "dominant_mode",
     "eig",
     "event_from_dict",
+    "islands",
     "linearize",
     "load_case",
     "make_ybus",

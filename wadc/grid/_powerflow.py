@@ -22,6 +22,40 @@ class PowerFlowDiverged(RuntimeError):
     """Raised when Newton-Raphson does not converge; the message names the worst bus."""
 
 
+class NetworkIslanded(ValueError):
+    """Raised when the in-service branches split the network into several islands."""
+
+
+def islands(net: Network) -> list[np.ndarray]:
+    """Bus rows of each connected part of the network (in-service branches), largest first."""
+    from scipy.sparse.csgraph import connected_components
+
+    on = net.in_service
+    graph = sp.csr_matrix(
+        (np.ones(int(on.sum())), (net.fi[on], net.ti[on])), shape=(net.n_bus, net.n_bus)
+    )
+    n, labels = connected_components(graph, directed=False)
+    parts = [np.flatnonzero(labels == k) for k in range(n)]
+    return sorted(parts, key=len, reverse=True)
+
+
+def check_connected(net: Network) -> None:
+    """Raise :class:`NetworkIslanded` naming the buses and generators cut off, if any."""
+    parts = islands(net)
+    if len(parts) == 1:
+        return
+    out = []
+    for rows in parts[1:]:
+        buses = [int(b) for b in net.bus[rows]]
+        gens = [g for g, b in zip(net.gen_names, net.gen_bus, strict=True) if int(b) in buses]
+        out.append(f"buses {buses}" + (f" with {', '.join(gens)}" if gens else ""))
+    off = [f"{a}-{b}" for a, b, on in zip(net.f, net.t, net.in_service, strict=True) if not on]
+    raise NetworkIslanded(
+        f"{net.source}: the network splits into {len(parts)} islands with branch(es) "
+        f"{', '.join(off) or 'none'} out of service: " + "; ".join(out) + " cut off"
+    )
+
+
 @dataclass(frozen=True)
 class PowerFlowResult:
     """Solved operating point.
@@ -156,7 +190,8 @@ def _newton(
         f = np.r_[mis[pvpq].real, mis[pq].imag]
         if not np.all(np.isfinite(f)):
             break
-    worst = int(np.nanargmax(np.abs(f)))
+    finite = np.where(np.isfinite(f), np.abs(f), np.inf)
+    worst = int(np.argmax(finite))
     bus_of = pvpq[worst] if worst < len(pvpq) else pq[worst - len(pvpq)]
     kind = "P" if worst < len(pvpq) else "Q"
     raise PowerFlowDiverged(
@@ -199,6 +234,7 @@ def solve_power_flow(
     PowerFlowDiverged
         With the iteration count, the largest mismatch and its bus.
     """
+    check_connected(net)
     on = net.gen_on
     gi = net.gen_i
     for _ in range(net.n_bus + 1):
