@@ -1,0 +1,99 @@
+"""``wadc run`` and ``wadc replay``: the node graph from the command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+
+__all__ = ["register"]
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ._orchestrate import run_scenario
+    from ._summary import format_summary
+
+    controller = "none" if args.no_controller else (args.controller or "")
+    res = run_scenario(
+        args.scenario,
+        record=args.record,
+        domain_id=args.domain_id,
+        controller_file=controller,
+        clock=args.clock or "",
+        workdir=args.workdir,
+    )
+    print(format_summary(res.summary))
+    if args.record:
+        print(f"  recording: {args.record}")
+    if args.summary_json:
+        with open(args.summary_json, "w", encoding="utf-8") as fh:
+            json.dump(res.summary, fh, indent=2, default=float)
+    bad = {n: rc for n, rc in res.returncodes.items() if rc not in (0, None)}
+    if bad:
+        print(f"  node exit codes: {bad}")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from ._replay import replay
+
+    stats = replay(
+        args.file,
+        rate=args.rate,
+        domain_id=args.domain_id,
+        topics=args.topic or None,
+        timing=args.timing,
+        wait_subscribers_s=args.wait_s,
+    )
+    print(
+        f"replayed {stats['messages']} messages on {stats['topics']} topics in "
+        f"{stats['wall_s']:.2f} s"
+    )
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``run`` and ``replay`` subcommands."""
+    p = subparsers.add_parser(
+        "run",
+        help="run a scenario through the grid_sim, pmu and controller node processes",
+        description="Start the three nodes as separate processes on a loopback-only DDS "
+        "domain, run the scenario, stop them and print a summary.",
+    )
+    p.add_argument("scenario", help="scenario TOML file (docs/scenario-format.md)")
+    p.add_argument("--record", metavar="FILE.mcap", help="record every topic to MCAP")
+    p.add_argument(
+        "--domain-id", type=int, default=None, help="DDS domain id (default: from the process id)"
+    )
+    p.add_argument("--no-controller", action="store_true", help="open loop (no controller node)")
+    p.add_argument("--controller", metavar="FILE.json", help="override the controller file")
+    p.add_argument("--clock", choices=("lockstep", "realtime"), help="override the clock mode")
+    p.add_argument("--summary-json", metavar="FILE", help="also write the summary as JSON")
+    p.add_argument("--workdir", help="keep node results and logs in this directory")
+    p.set_defaults(func=_run)
+
+    r = subparsers.add_parser(
+        "replay",
+        help="publish a recording onto its topics (original timing or faster)",
+        description="Publish the messages of an MCAP recording on their topics, so that a "
+        "controller node can run open loop against recorded PMU data.",
+    )
+    r.add_argument("file", help="MCAP recording")
+    r.add_argument("--rate", type=float, default=1.0, help="speed factor (2 = twice as fast)")
+    r.add_argument(
+        "--domain-id",
+        type=int,
+        default=int(os.environ.get("ROS_DOMAIN_ID", "0")),
+        help="DDS domain id (default ROS_DOMAIN_ID or 0)",
+    )
+    r.add_argument("--topic", action="append", help="replay only this topic (repeatable)")
+    r.add_argument(
+        "--timing",
+        choices=("auto", "log", "sim"),
+        default="auto",
+        help="schedule by log time, by simulated time (/clock), or auto (sim for lockstep runs)",
+    )
+    r.add_argument(
+        "--wait-s", type=float, default=2.0, help="wait this long for subscribers first (s)"
+    )
+    r.set_defaults(func=_replay)

@@ -1,0 +1,350 @@
+"""Network-free core of ``grid_sim_node``: the grid simulation, exciter commands and watchdog.
+
+:class:`GridSimCore` runs a scenario with the :mod:`wadc.grid` step API one reporting period at a
+time, builds the raw-phasor message of every step (one raw ``PhasorFrame`` per scenario PMU,
+wrapped in a ``PdcFrame``), validates exciter commands, passes them through the emulated
+controller-to-exciter link (delays in simulated time) and applies them within the modulation
+limits. A watchdog sets the modulation to zero when no valid command has arrived for
+``watchdog_s`` (simulated time). Times are in seconds, modulation in pu.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from wadc.grid import DynamicModel, Simulation, load_case
+from wadc.grid._network import branch_admittances
+
+from . import _msgs as M
+from ._channel import Link, LinkConfig, NormalJitter, UniformJitter
+from ._scenario import Scenario
+
+__all__ = ["GridSimCore", "min_delay_s", "steps_ahead"]
+
+_EPS = 1e-9
+
+
+def min_delay_s(cfg: LinkConfig) -> float:
+    """Smallest delay (s) a link can give a message (lower bound of delay + jitter)."""
+    if isinstance(cfg.jitter, NormalJitter) and cfg.jitter.sigma > 0:
+        return 0.0
+    if isinstance(cfg.jitter, UniformJitter):
+        return max(0.0, cfg.delay_s + cfg.jitter.low)
+    return cfg.delay_s
+
+
+def steps_ahead(d_min_s: float, period_s: float, dt_s: float = 0.0) -> int:
+    """Number of whole reporting periods by which a consumer may run ahead of its input.
+
+    Parameters
+    ----------
+    d_min_s : float
+        Smallest link delay (s).
+    period_s : float
+        Reporting period (s).
+    dt_s : float
+        Integration step (s) of the grid, which applies a command at the start of the first
+        integration step at or after its release; 0 for the controller.
+
+    Returns
+    -------
+    int
+        Grid: ``ceil((d_min_s + dt_s) / period_s) - 1``; controller (``dt_s = 0``):
+        ``floor(d_min_s / period_s)``; at least 0.
+    """
+    if dt_s > 0:
+        return max(0, math.ceil((d_min_s + dt_s - _EPS) / period_s) - 1)
+    return max(0, math.floor(d_min_s / period_s + _EPS))
+
+
+class GridSimCore:
+    """Grid simulation with command intake, link emulation and watchdog (no network).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario (case, events, PMUs, link, limits).
+    allowed_generators : sequence of str, optional
+        Generators a command may address (default: all of the case).
+    expected_source : str, optional
+        Required ``source`` of commands (the controller name); ``None`` accepts any.
+    model : DynamicModel, optional
+        A prebuilt model of the scenario's case (saves the build time in tests).
+    """
+
+    def __init__(
+        self,
+        scenario: Scenario,
+        allowed_generators: tuple[str, ...] | None = None,
+        expected_source: str | None = None,
+        model: DynamicModel | None = None,
+    ) -> None:
+        self.scenario = scenario
+        self.model = model if model is not None else DynamicModel(load_case(scenario.case))
+        self.sim = Simulation(
+            self.model,
+            scenario.events,
+            dt=scenario.dt_s,
+            modulation_limit=scenario.grid.modulation_limit,
+        )
+        self.period_s = scenario.period_s
+        self.n_sub = int(round(self.period_s / scenario.dt_s))
+        self.k = 0  #: index of the current reporting instant (t = k * period_s)
+        self.link_config = scenario.links["controller_to_exciter"]
+        self.link = Link(self.link_config, scenario.seed)
+        self.lookahead = steps_ahead(min_delay_s(self.link_config), self.period_s, scenario.dt_s)
+        self.limit = scenario.grid.modulation_limit
+        self.watchdog_s = scenario.grid.watchdog_s
+        self.gens = tuple(self.model.gen_names)
+        self.allowed = tuple(allowed_generators) if allowed_generators else self.gens
+        self.expected_source = expected_source
+        self.rejected: Counter[str] = Counter()
+        self.received = 0
+        self.applied = 0
+        self.max_seq = -1  #: highest command seq received (lockstep handshake)
+        self._last_applied_seq = -1
+        self.last_valid_t: float | None = None
+        self.watchdog_active = False
+        self.watchdog_trips: list[float] = []
+        self.watchdog_released: list[float] = []
+        self._target: dict[str, float] = {}
+        self.wall_latency_s: list[float] = []
+        self._pub_wall_ns: dict[int, int] = {}
+        self._setup_measurements()
+        self.trace_t: list[float] = []
+        self.trace_p: list[list[float]] = []
+        self.trace_mod: list[list[float]] = []
+        self._record()
+
+    # ------------------------------------------------------------------ measurements
+    def _setup_measurements(self) -> None:
+        net = self.model.net0.net
+        names = net.branch_names()
+        index = {n: k for k, n in enumerate(names)}
+        self._bus_row = {int(b): k for k, b in enumerate(net.bus)}
+        self._meas: list[tuple[Any, int, list[tuple[int, bool]]]] = []
+        for spec in self.scenario.pmus:
+            if spec.bus not in self._bus_row:
+                raise ValueError(f"{self.scenario.source}: PMU {spec.id}: unknown bus {spec.bus}")
+            rows = []
+            for line in spec.lines:
+                if line in index:
+                    rows.append((index[line], True))
+                    continue
+                a, b, *rest = line.split("_")
+                rev = f"{b}_{a}" + (f"_{rest[0]}" if rest else "")
+                if rev not in index:
+                    raise ValueError(
+                        f"{self.scenario.source}: PMU {spec.id}: field lines: no branch {line!r}"
+                    )
+                rows.append((index[rev], False))
+            self._meas.append((spec, self._bus_row[spec.bus], rows))
+        self.monitor = sorted(
+            {ln for s in self.scenario.pmus for ln in s.lines} | ({"16_17"} & set(index))
+        )
+        self._monitor_rows = [index[n] if n in index else None for n in self.monitor]
+
+    def _branch_currents(self, snap: Any) -> tuple[np.ndarray, np.ndarray]:
+        """From-end and to-end currents of every branch (pu)."""
+        net = self.sim.ns.net
+        _yff, _yft, ytf, ytt = branch_admittances(net)
+        v = snap.v_bus
+        i_to = ytf * v[net.fi] + ytt * v[net.ti]
+        return snap.i_from, i_to
+
+    def _record(self) -> None:
+        snap = self.sim.snapshot()
+        net = self.sim.ns.net
+        s_from = snap.v_bus[net.fi] * np.conj(snap.i_from)
+        self.trace_t.append(self.k * self.period_s)
+        self.trace_p.append(
+            [float(s_from[r].real) if r is not None else math.nan for r in self._monitor_rows]
+        )
+        self.trace_mod.append(snap.modulation.tolist())
+
+    @property
+    def t(self) -> float:
+        """Current simulated time (s), on the reporting grid."""
+        return self.k * self.period_s
+
+    def raw_message(self) -> Any:
+        """Return the raw phasors at the current instant as a ``PdcFrame`` message.
+
+        One ``PhasorFrame`` per scenario PMU (bus voltage, line currents at the PMU's end and the
+        line powers leaving the bus, noise-free; ``frequency`` is the nominal value), stamped with
+        the simulated time; ``seq`` is the step index.
+        """
+        snap = self.sim.snapshot()
+        i_from, i_to = self._branch_currents(snap)
+        stamp = M.stamp_from_ns(round(self.t * 1e9))
+        header = M.Header(stamp=stamp, frame_id="grid_sim")
+        frames = []
+        for spec, row, lines in self._meas:
+            v = complex(snap.v_bus[row])
+            cur = np.array([i_from[k] if fwd else i_to[k] for k, fwd in lines], dtype=complex)
+            s = v * np.conj(cur)
+            frames.append(
+                M.PhasorFrame(
+                    header=header,
+                    pmu_id=spec.id,
+                    bus=spec.bus,
+                    voltage_magnitude=abs(v),
+                    voltage_angle=math.atan2(v.imag, v.real),
+                    frequency=spec.config.nominal_frequency_hz,
+                    rocof=0.0,
+                    line_names=list(spec.lines),
+                    current_magnitude=np.abs(cur).tolist(),
+                    current_angle=np.angle(cur).tolist(),
+                    active_power=s.real.tolist(),
+                    reactive_power=s.imag.tolist(),
+                    seq=self.k,
+                )
+            )
+        return M.PdcFrame(
+            header=header, seq=self.k, frames=frames, expected_count=len(frames), wait_time=0.0
+        )
+
+    def modulation_message(self) -> Any:
+        """Return the modulation applied now as an ``ExciterCommand`` (source ``grid_sim``)."""
+        mod = self.sim.snapshot().modulation
+        return M.ExciterCommand(
+            header=M.Header(stamp=M.stamp_from_ns(round(self.t * 1e9)), frame_id="grid_sim"),
+            generators=list(self.gens),
+            values=[float(x) for x in mod],
+            seq=self.k,
+            source="grid_sim",
+        )
+
+    def note_published(self, wall_ns: int) -> None:
+        """Remember the wall-clock time (ns) at which the current step's phasors went out."""
+        self._pub_wall_ns[self.k] = int(wall_ns)
+        self._pub_wall_ns.pop(self.k - 600, None)
+
+    # ------------------------------------------------------------------ commands
+    def _check(self, msg: Any) -> str | None:
+        if self.expected_source is not None and msg.source != self.expected_source:
+            return "unexpected_source"
+        gens, vals = list(msg.generators), list(msg.values)
+        if len(gens) != len(vals) or not gens or len(set(gens)) != len(gens):
+            return "malformed"
+        if any(g not in self.allowed for g in gens):
+            return "unknown_generator"
+        if not all(math.isfinite(v) for v in vals):
+            return "nan"
+        if any(abs(v) > self.limit * (1 + 1e-9) for v in vals):
+            return "out_of_range"
+        return None
+
+    def receive_command(
+        self, msg: Any, now_s: float | None = None, wall_ns: int | None = None
+    ) -> str:
+        """Validate a command and put it on the controller-to-exciter link.
+
+        Parameters
+        ----------
+        msg : ExciterCommand
+            The command. In lockstep its ``seq`` is the step at which it was computed.
+        now_s : float, optional
+            Send stamp (s, simulated); default ``seq * period_s`` (lockstep).
+        wall_ns : int, optional
+            Arrival wall-clock time (ns), for the measurement-to-command latency.
+
+        Returns
+        -------
+        str
+            ``"accepted"`` or the rejection reason (``unexpected_source``, ``malformed``,
+            ``unknown_generator``, ``nan``, ``out_of_range``); rejected commands are counted and
+            never applied.
+        """
+        self.received += 1
+        reason = self._check(msg)
+        if reason is not None:
+            self.rejected[reason] += 1
+            return reason
+        seq = int(msg.seq)
+        self.max_seq = max(self.max_seq, seq)
+        if wall_ns is not None:
+            k_meas = round(M.stamp_to_ns(msg.header.stamp) * 1e-9 / self.period_s)
+            pub = self._pub_wall_ns.get(k_meas)
+            if pub is not None:
+                self.wall_latency_s.append((wall_ns - pub) * 1e-9)
+        stamp = seq * self.period_s if now_s is None else float(now_s)
+        values = dict(zip(msg.generators, (float(v) for v in msg.values), strict=True))
+        self.link.send(seq, stamp, (seq, values), seq=seq)
+        return "accepted"
+
+    def required_seq(self) -> int:
+        """Highest command seq that must have arrived before :meth:`advance_step` (lockstep)."""
+        return self.k - self.lookahead
+
+    def _apply_released(self, s: float) -> None:
+        for seq, values in self.link.release(s + _EPS):
+            if seq < self._last_applied_seq:
+                self.rejected["out_of_order"] += 1
+                continue
+            self._last_applied_seq = seq
+            self._target = values
+            self.applied += 1
+            self.last_valid_t = s
+            if self.watchdog_active:
+                self.watchdog_active = False
+                self.watchdog_released.append(s)
+            self.sim.set_modulation(self._target)
+        if (
+            not self.watchdog_active
+            and self.last_valid_t is not None
+            and s - self.last_valid_t >= self.watchdog_s - _EPS
+        ):
+            self.watchdog_active = True
+            self.watchdog_trips.append(s)
+            self._target = {}
+            self.sim.set_modulation({})
+
+    def advance_step(self) -> None:
+        """Simulate one reporting period, applying released commands at every integration step."""
+        t0 = self.t
+        dt = self.scenario.dt_s
+        for j in range(self.n_sub):
+            s = t0 + j * dt
+            self._apply_released(s)
+            self.sim.advance(
+                t0 + (j + 1) * dt if j + 1 < self.n_sub else (self.k + 1) * self.period_s
+            )
+        self.k += 1
+        self._record()
+
+    @property
+    def done(self) -> bool:
+        """True once the scenario's end time is reached."""
+        return self.k >= self.scenario.n_steps
+
+    def result(self) -> dict[str, Any]:
+        """Return the run's traces and counters (JSON-serialisable)."""
+        lat = np.asarray(self.wall_latency_s)
+        return {
+            "node": "grid_sim",
+            "t": self.trace_t,
+            "monitor": self.monitor,
+            "p": self.trace_p,
+            "generators": list(self.gens),
+            "modulation": self.trace_mod,
+            "limit": self.limit,
+            "commands_received": self.received,
+            "commands_applied": self.applied,
+            "commands_rejected": dict(self.rejected),
+            "link": {
+                "name": self.link_config.name,
+                "sent": self.link.stats.sent,
+                "dropped": self.link.stats.dropped,
+                "delivered": self.link.stats.delivered,
+                "reordered": self.link.stats.reordered,
+            },
+            "watchdog_s": self.watchdog_s,
+            "watchdog_trips": self.watchdog_trips,
+            "watchdog_released": self.watchdog_released,
+            "wall_latency_s": lat.tolist() if lat.size <= 5000 else lat[-5000:].tolist(),
+        }

@@ -1,0 +1,179 @@
+"""Helpers shared by the node entry points: ROS-style parameters, topics, stop handling.
+
+Parameters are declared with defaults (as ``declare_parameter`` does in rclpy) and overridden
+from the command line the way ``ros2 run`` passes them: ``--ros-args -p name:=value`` (values
+parsed as YAML) and ``--params-file FILE.yaml`` (``/**:`` or ``<node name>:`` sections with
+``ros__parameters``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ._transport import QosProfile
+
+__all__ = [
+    "NAMESPACE",
+    "TOPICS",
+    "GRAPH_QOS",
+    "StopFlag",
+    "parse_parameters",
+    "pmu_topic",
+    "wait_matched",
+    "write_result",
+]
+
+NAMESPACE = "/wadc"
+"""Namespace of the wadc nodes; topics are relative to it unless absolute."""
+
+TOPICS = {
+    "clock": "/clock",
+    "raw": "grid/raw_phasors",
+    "modulation": "grid/modulation",
+    "aligned": "pdc/aligned",
+    "command": "controller/command",
+    "status": "controller/status",
+    "link_stats": "links/stats",
+}
+"""Topic names (relative ones resolve to ``/wadc/...``); per-PMU frames: :func:`pmu_topic`."""
+
+GRAPH_QOS = QosProfile(depth=1000, reliable=True)
+"""QoS of the graph's internal streams (raw phasors, aligned sets, commands): RELIABLE,
+KEEP_LAST 1000, so lockstep runs lose nothing while a consumer is busy."""
+
+
+def pmu_topic(pmu_id: int) -> str:
+    """Topic of one PMU's frames (``pmu/pmu<ID>``, i.e. ``/wadc/pmu/pmu<ID>``)."""
+    return f"pmu/pmu{int(pmu_id)}"
+
+
+def _yaml_value(text: str) -> Any:
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError:
+        return text
+
+
+def parse_parameters(
+    node_name: str, defaults: dict[str, Any], argv: Sequence[str] | None = None
+) -> dict[str, Any]:
+    """Return the node's parameters: the declared defaults overridden from the command line.
+
+    Parameters
+    ----------
+    node_name : str
+        Node name (selects the ``<node_name>:`` section of a parameter file).
+    defaults : dict
+        Declared parameters and their defaults; the type of an override must match.
+    argv : sequence of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    dict
+        Parameter values.
+
+    Raises
+    ------
+    SystemExit
+        On an undeclared parameter or a value of the wrong type.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    params = dict(defaults)
+    overrides: dict[str, Any] = {}
+    i = 0
+    while i < len(args):
+        a = args[i]
+        if a in ("-p", "--param") and i + 1 < len(args):
+            name, sep, value = args[i + 1].partition(":=")
+            if not sep:
+                raise SystemExit(f"{node_name}: parameter {args[i + 1]!r} is not name:=value")
+            overrides[name] = _yaml_value(value)
+            i += 2
+        elif a == "--params-file" and i + 1 < len(args):
+            doc = yaml.safe_load(Path(args[i + 1]).read_text(encoding="utf-8")) or {}
+            for key in ("/**", node_name, f"{NAMESPACE}/{node_name}"):
+                section = doc.get(key, {}) or {}
+                overrides.update(section.get("ros__parameters", {}) or {})
+            i += 2
+        else:
+            i += 1  # --ros-args, -r remappings and other ROS flags are accepted and ignored
+    for name, value in overrides.items():
+        if name not in defaults:
+            raise SystemExit(f"{node_name}: undeclared parameter {name!r}")
+        want = type(defaults[name])
+        if want is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if want is str and value is None:
+            value = ""
+        if not isinstance(value, want) or (want is int and isinstance(value, bool)):
+            raise SystemExit(
+                f"{node_name}: parameter {name!r} must be {want.__name__}, got {value!r}"
+            )
+        params[name] = value
+    return params
+
+
+class StopFlag:
+    """Set by SIGTERM / SIGINT, so that a node finishes its loop and writes its result."""
+
+    def __init__(self) -> None:
+        self.stop = False
+        signal.signal(signal.SIGTERM, self._handler)
+        signal.signal(signal.SIGINT, self._handler)
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        self.stop = True
+
+    def __bool__(self) -> bool:
+        return self.stop
+
+
+def wait_matched(
+    endpoints: Sequence[tuple[Any, int]], stop: StopFlag | None, timeout_s: float
+) -> bool:
+    """Wait until every ``(publisher or subscription, count)`` has ``count`` matched peers.
+
+    Returns
+    -------
+    bool
+        True if all matched before ``timeout_s`` (s) or a stop request.
+    """
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline and not (stop and stop.stop):
+        ok = True
+        for ep, n in endpoints:
+            have = (
+                ep.subscription_count if hasattr(ep, "subscription_count") else ep.publisher_count
+            )
+            if have < n:
+                ok = False
+                break
+        if ok:
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def write_result(path: str, data: dict[str, Any]) -> None:
+    """Write a node's result JSON atomically (nothing if ``path`` is empty)."""
+    if not path:
+        return
+    tmp = f"{path}.tmp{os.getpid()}"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(data, fh, default=float)
+    os.replace(tmp, path)
+
+
+def log(node: str, text: str) -> None:
+    """Print one log line on stderr (the orchestrator keeps it in the node's log file)."""
+    print(f"[{node}] {text}", file=sys.stderr, flush=True)

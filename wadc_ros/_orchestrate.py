@@ -1,0 +1,308 @@
+"""Running a scenario: in one process over the cores, or as three node processes over DDS.
+
+:func:`run_in_process` drives :class:`GridSimCore`, :class:`PmuPdcCore` and :class:`WadcCore`
+directly with the lockstep semantics of the node graph (the reference the graph must reproduce
+bit for bit). :func:`run_scenario` starts ``grid_sim``, ``pmu`` and ``controller`` as separate
+processes on a loopback-only DDS domain, optionally records every topic to MCAP, stops them at
+the end and returns the summary.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from . import _msgs as M
+from ._controller import load_controller_file
+from ._grid_sim import GridSimCore
+from ._node_common import NAMESPACE, TOPICS, pmu_topic
+from ._pmu_pdc_node import PmuPdcCore
+from ._recorder import McapRecorder
+from ._scenario import Scenario, controller_path, load_scenario
+from ._summary import summarize
+from ._transport import LOOPBACK_CONFIG, Participant, QosProfile, resolve_topic_name
+from ._wadc_node import WadcCore
+
+__all__ = ["RunResult", "graph_topics", "run_in_process", "run_scenario"]
+
+
+@dataclass
+class RunResult:
+    """Outcome of a run: node results, summary, recording path and log files."""
+
+    results: dict[str, dict[str, Any]]
+    summary: dict[str, Any]
+    record: Path | None = None
+    logs: dict[str, Path] = field(default_factory=dict)
+    returncodes: dict[str, int | None] = field(default_factory=dict)
+
+
+def run_in_process(
+    scenario: Scenario, controller: Any | None = None, model: Any = None
+) -> RunResult:
+    """Run a scenario in lockstep in this process, without DDS.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario.
+    controller : ControllerModel, optional
+        Controller (None: open loop).
+    model : DynamicModel, optional
+        Prebuilt grid model.
+
+    Returns
+    -------
+    RunResult
+        Node results and summary.
+    """
+    t0 = time.monotonic()
+    grid = GridSimCore(
+        scenario,
+        allowed_generators=controller.generators if controller else None,
+        expected_source=controller.name if controller else None,
+        model=model,
+    )
+    pmu = PmuPdcCore(scenario)
+    ctl = WadcCore(scenario, controller) if controller is not None else None
+    P = scenario.period_s
+    while True:
+        raw = grid.raw_message()
+        t_k = grid.t
+        pmu.on_raw(raw)
+        sets = pmu.poll(t_k)
+        if ctl is not None:
+            for s in sets:
+                ctl.on_pdc(s, t_k)
+            ctl.last_marker = grid.k
+            while ctl.seq <= scenario.n_steps and ctl.required_marker(ctl.seq) <= ctl.last_marker:
+                grid.receive_command(ctl.step(ctl.seq * P))
+        if grid.done:
+            break
+        grid.advance_step()
+    res = {"grid_sim": {**grid.result(), "clock": "lockstep", "wall_s": time.monotonic() - t0}}
+    res["pmu"] = pmu.result()
+    if ctl is not None:
+        res["controller"] = ctl.result()
+    return RunResult(res, summarize(res, scenario))
+
+
+def graph_topics(scenario: Scenario, controller: bool = True) -> list[tuple[str, Any, QosProfile]]:
+    """Fully qualified topics of a run with their types and the recorder's QoS."""
+    deep = QosProfile(depth=5000, reliable=True)
+    best = QosProfile(depth=5000, reliable=False)
+    ns = NAMESPACE
+    out = [
+        (TOPICS["clock"], M.Clock, best),
+        (resolve_topic_name(TOPICS["raw"], ns), M.PdcFrame, deep),
+        (resolve_topic_name(TOPICS["modulation"], ns), M.ExciterCommand, deep),
+        (resolve_topic_name(TOPICS["aligned"], ns), M.PdcFrame, deep),
+    ]
+    out += [(resolve_topic_name(pmu_topic(i), ns), M.PhasorFrame, best) for i in scenario.pmu_ids]
+    if controller:
+        out += [
+            (resolve_topic_name(TOPICS["command"], ns), M.ExciterCommand, deep),
+            (resolve_topic_name(TOPICS["status"], ns), M.ControllerStatus, deep),
+        ]
+    return out
+
+
+class _Recorder:
+    """Subscribes to every topic of the run and writes the raw samples to MCAP (a thread)."""
+
+    def __init__(self, node: Participant, topics: list, path: Path, meta: dict, att: dict) -> None:
+        self.rec = McapRecorder(path, meta, att)
+        self.subs = [node.create_subscription(t, typ, q) for t, typ, q in topics]
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _drain(self) -> int:
+        n = 0
+        for sub in self.subs:
+            for sample in sub.take_raw(1024):
+                self.rec.write_sample(sub, sample)
+                n += 1
+        return n
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            if not self._drain():
+                time.sleep(0.002)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(5)
+        self._drain()
+        self.rec.close()
+
+
+def _node_cmd(module: str, params: dict[str, Any]) -> list[str]:
+    cmd = [sys.executable, "-m", f"wadc_ros.{module}", "--ros-args"]
+    for k, v in params.items():
+        val = ("true" if v else "false") if isinstance(v, bool) else str(v)
+        cmd += ["-p", f"{k}:={val}"]
+    return cmd
+
+
+def _stop(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def run_scenario(
+    scenario_file: str | os.PathLike[str],
+    record: str | os.PathLike[str] | None = None,
+    domain_id: int | None = None,
+    controller_file: str = "",
+    clock: str = "",
+    timeout_s: float = 600.0,
+    workdir: str | os.PathLike[str] | None = None,
+    on_started: Any = None,
+) -> RunResult:
+    """Run a scenario as three node processes over DDS (loopback only) and summarise it.
+
+    Parameters
+    ----------
+    scenario_file : path-like
+        Scenario TOML.
+    record : path-like, optional
+        MCAP file to record every topic to.
+    domain_id : int, optional
+        DDS domain; default derived from the process id.
+    controller_file : str
+        Override of the scenario's controller (``"none"``: open loop).
+    clock : str
+        Override of the clock mode (``lockstep`` or ``realtime``).
+    timeout_s : float
+        Wall-clock limit of the grid process (s).
+    workdir : path-like, optional
+        Directory for node results and logs (default: a temporary directory).
+    on_started : callable, optional
+        Called as ``on_started(procs)`` with ``{"grid_sim": Popen, ...}`` once all run (tests
+        use it to kill a node).
+
+    Returns
+    -------
+    RunResult
+        Results, summary, recording and log paths.
+    """
+    sc = load_scenario(scenario_file)
+    cfile = controller_path(sc, controller_file)
+    model = load_controller_file(cfile, expected_case=sc.case) if cfile else None
+    mode = clock or sc.clock
+    dom = int(domain_id) if domain_id is not None else 1 + os.getpid() % 200
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="wadc_run_")
+        workdir = tmp.name
+    wd = Path(workdir)
+    wd.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ)
+    env.setdefault("CYCLONEDDS_URI", LOOPBACK_CONFIG.as_uri())
+    rec_n = 1 if record else 0
+    base = {"scenario": str(Path(scenario_file).resolve()), "domain_id": dom, "clock": mode}
+    cf = str(cfile.resolve()) if cfile else "none"
+    specs = {
+        "grid_sim": (
+            "grid_sim_node",
+            {**base, "controller_file": cf, "wait_subscribers": 1 + rec_n},
+        ),
+        "pmu": (
+            "pmu_node",
+            {
+                **base,
+                "wait_subscribers": (1 if model else 0)
+                + rec_n
+                + (1 if not model and mode == "lockstep" else 0),
+                "expect_recorder": bool(rec_n),
+            },
+        ),
+    }
+    if model:
+        specs["controller"] = (
+            "controller_node",
+            {
+                **base,
+                "controller_file": cf,
+                "wait_subscribers": 1 + rec_n,
+                "expect_recorder": bool(rec_n),
+            },
+        )
+    node = recorder = None
+    procs: dict[str, subprocess.Popen] = {}
+    logs: dict[str, Path] = {}
+    files = []
+    try:
+        if record:
+            node = Participant(dom, "recorder", namespace=NAMESPACE)
+            meta = {
+                "scenario": {
+                    "name": sc.name,
+                    "file": str(scenario_file),
+                    "clock": mode,
+                    "domain_id": dom,
+                },
+                "controller": {"file": cf, "name": model.name if model else "none"},
+            }
+            att = {Path(scenario_file).name: sc.text.encode()}
+            if cfile:
+                att[cfile.name] = cfile.read_bytes()
+            recorder = _Recorder(node, graph_topics(sc, model is not None), Path(record), meta, att)
+        for name in ("controller", "pmu", "grid_sim"):
+            if name not in specs:
+                continue
+            module, params = specs[name]
+            params["result_file"] = str(wd / f"{name}.json")
+            logs[name] = wd / f"{name}.log"
+            fh = open(logs[name], "w")  # noqa: SIM115 - closed in finally
+            files.append(fh)
+            procs[name] = subprocess.Popen(
+                _node_cmd(module, params), stdout=fh, stderr=subprocess.STDOUT, env=env
+            )
+        if on_started is not None:
+            on_started(procs)
+        try:
+            procs["grid_sim"].wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            procs["grid_sim"].kill()
+        time.sleep(0.3 if mode == "realtime" else 0.1)
+    finally:
+        for name in ("controller", "pmu", "grid_sim"):
+            if name in procs:
+                _stop(procs[name])
+        for fh in files:
+            fh.close()
+        if recorder is not None:
+            recorder.close()
+        if node is not None:
+            node.close()
+    import json
+
+    results = {}
+    for name in procs:
+        f = wd / f"{name}.json"
+        if f.exists():
+            results[name] = json.loads(f.read_text())
+    rcs = {n: p.returncode for n, p in procs.items()}
+    if "grid_sim" not in results:
+        text = logs["grid_sim"].read_text()[-3000:] if logs.get("grid_sim") else ""
+        raise RuntimeError(f"grid_sim did not finish (exit {rcs.get('grid_sim')}):\n{text}")
+    out = RunResult(results, summarize(results, sc), Path(record) if record else None, logs, rcs)
+    if tmp is not None:
+        out.logs = {}
+        tmp.cleanup()
+    return out

@@ -1,0 +1,265 @@
+"""Run summaries: damping and settling time of the interarea oscillation, counters, latencies.
+
+:func:`matrix_pencil` fits damped sinusoids to a uniformly sampled signal (Hua & Sarkar's matrix
+pencil method); :func:`oscillation_metrics` picks the dominant mode in the interarea band
+(0.1-1.0 Hz by default) of a post-disturbance signal such as ``P_16_17``; :func:`summarize`
+combines the node results of a run into one dictionary and :func:`format_summary` prints it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["Mode", "format_summary", "matrix_pencil", "oscillation_metrics", "summarize"]
+
+
+@dataclass(frozen=True)
+class Mode:
+    """A fitted damped sinusoid: frequency (Hz), damping ratio (1), amplitude (signal unit)."""
+
+    freq_hz: float
+    damping: float
+    amplitude: float
+    sigma: float  #: real part of the continuous eigenvalue (1/s)
+
+
+def matrix_pencil(
+    y: Sequence[float], dt: float, order: int | None = None, tol: float = 1e-3
+) -> list[Mode]:
+    """Fit ``y(k dt) = sum_i R_i z_i**k`` by the matrix pencil method.
+
+    Parameters
+    ----------
+    y : sequence of float
+        Uniformly sampled signal (any unit); remove the operating point first.
+    dt : float
+        Sample interval (s).
+    order : int, optional
+        Model order; default: singular values above ``tol`` times the largest.
+    tol : float
+        Relative singular-value threshold.
+
+    Returns
+    -------
+    list of Mode
+        Oscillatory modes (positive frequency) and real modes, largest amplitude first.
+    """
+    y = np.asarray(y, dtype=float)
+    n = len(y)
+    if n < 8:
+        return []
+    L = n // 3
+    Y = np.lib.stride_tricks.sliding_window_view(y, L + 1)
+    _u, s, vh = np.linalg.svd(Y, full_matrices=False)
+    m = order if order is not None else int(np.sum(s > tol * s[0]))
+    m = max(1, min(m, L))
+    V = vh[:m].conj().T
+    V1, V2 = V[:-1], V[1:]
+    z = np.linalg.eigvals(np.linalg.pinv(V1) @ V2)
+    z = z[np.abs(z) > 1e-12]
+    Z = np.vander(z, n, increasing=True).T
+    R, *_ = np.linalg.lstsq(Z, y.astype(complex), rcond=None)
+    modes = []
+    for zi, ri in zip(z, R, strict=True):
+        lam = np.log(zi) / dt
+        if lam.imag < -1e-9:
+            continue
+        amp = abs(ri) * (2.0 if lam.imag > 1e-9 else 1.0)
+        w = abs(lam)
+        modes.append(Mode(lam.imag / (2 * math.pi), -lam.real / w if w else 0.0, amp, lam.real))
+    modes.sort(key=lambda md: -md.amplitude)
+    return modes
+
+
+def oscillation_metrics(
+    t: Sequence[float],
+    y: Sequence[float],
+    t_start: float,
+    band_hz: tuple[float, float] = (0.1, 1.0),
+    settle_band: float = 0.05,
+) -> dict[str, Any]:
+    """Damping, frequency and settling time of the dominant interarea oscillation.
+
+    Parameters
+    ----------
+    t, y : sequence of float
+        Times (s) and signal values (for example ``P_16_17``, pu).
+    t_start : float
+        Start of the fit window (s), e.g. 0.5 s after the fault is cleared.
+    band_hz : tuple of float
+        Interarea frequency band (Hz).
+    settle_band : float
+        Settling band, as a fraction of the largest deviation after ``t_start``.
+
+    Returns
+    -------
+    dict
+        ``freq_hz``, ``damping`` (ratio), ``amplitude`` and ``settling_time_s`` (after
+        ``t_start``; ``None`` when the signal never stays in the band), ``rms`` of the deviation.
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    sel = (t >= t_start - 1e-9) & np.isfinite(y)
+    t, y = t[sel], y[sel]
+    out: dict[str, Any] = {"freq_hz": None, "damping": None, "amplitude": None}
+    if len(t) < 16:
+        return {**out, "settling_time_s": None, "rms": None}
+    dt = float(np.median(np.diff(t)))
+    # decimate to about 10 samples per second: the pencil stays well conditioned
+    step = max(1, int(round(0.1 / dt)))
+    ys = y[::step]
+    dev = ys - ys.mean()
+    modes = [
+        md
+        for md in matrix_pencil(dev, dt * step, order=None)
+        if band_hz[0] <= md.freq_hz <= band_hz[1]
+    ]
+    if modes:
+        md = max(modes, key=lambda x: x.amplitude)
+        out = {"freq_hz": md.freq_hz, "damping": md.damping, "amplitude": md.amplitude}
+    tail = y[t >= t[-1] - 1.0]
+    final = float(tail.mean())
+    d = np.abs(y - final)
+    band = settle_band * float(d.max()) if d.max() > 0 else 0.0
+    outside = np.nonzero(d > band)[0]
+    settle = None
+    if len(outside) and outside[-1] < len(t) - int(1.0 / dt):
+        settle = float(t[outside[-1]] - t_start)
+    elif not len(outside):
+        settle = 0.0
+    out["settling_time_s"] = settle
+    out["rms"] = float(np.sqrt(np.mean((y - y.mean()) ** 2)))
+    return out
+
+
+def _pct(values: Sequence[float], q: float) -> float | None:
+    arr = np.asarray(values, dtype=float)
+    return float(np.percentile(arr, q)) if arr.size else None
+
+
+def summarize(
+    results: dict[str, dict[str, Any]], scenario: Any, signal: str = "16_17"
+) -> dict[str, Any]:
+    """Combine the node results of one run.
+
+    Parameters
+    ----------
+    results : dict
+        ``{"grid_sim": ..., "pmu": ..., "controller": ...}`` as written by the nodes (missing
+        nodes allowed).
+    scenario : Scenario
+        The scenario that ran.
+    signal : str
+        Monitored line whose active power is analysed.
+
+    Returns
+    -------
+    dict
+        Oscillation metrics, saturation time, frame counts and latency percentiles.
+    """
+    g = results.get("grid_sim", {})
+    out: dict[str, Any] = {"scenario": scenario.name, "clock": g.get("clock", scenario.clock)}
+    t = np.asarray(g.get("t", []), dtype=float)
+    if t.size:
+        mon = g["monitor"]
+        name = signal if signal in mon else mon[0]
+        y = np.asarray(g["p"], dtype=float)[:, mon.index(name)]
+        t_clear = max((max(e.times()) for e in scenario.events), default=0.0)
+        out["signal"] = f"P_{name}"
+        out["oscillation"] = oscillation_metrics(t, y, t_clear + 0.5)
+        mod = np.abs(np.asarray(g["modulation"], dtype=float))
+        sat = (mod >= g["limit"] * (1 - 1e-6)) & (g["limit"] > 0)
+        out["saturation_time_s"] = float(sat.any(axis=1).sum() * scenario.period_s)
+        out["max_modulation"] = float(mod.max()) if mod.size else 0.0
+        out["simulated_s"] = float(t[-1])
+        out["wall_s"] = g.get("wall_s")
+        if g.get("wall_s"):
+            out["realtime_ratio"] = float(t[-1] / g["wall_s"])
+    out["commands"] = {
+        "received": g.get("commands_received", 0),
+        "applied": g.get("commands_applied", 0),
+        "rejected": g.get("commands_rejected", {}),
+        "link_lost": g.get("link", {}).get("dropped", 0),
+        "deadline_misses": g.get("deadline_misses", 0),
+    }
+    out["watchdog_trips_s"] = g.get("watchdog_trips", [])
+    pm = results.get("pmu", {})
+    pdc = pm.get("pdc", {})
+    ct = results.get("controller", {})
+    out["frames"] = {
+        "pmu_frames": pm.get("frames_out", 0),
+        "lost_pmu_to_pdc": pm.get("link", {}).get("dropped", 0),
+        "late_at_pdc": pdc.get("late", 0),
+        "sets_complete": pdc.get("sets_complete", 0),
+        "sets_incomplete": pdc.get("sets_incomplete", 0),
+        "lost_pdc_to_controller": ct.get("link", {}).get("dropped", 0),
+    }
+    lat = ct.get("latency_sim", {})
+    wall = g.get("wall_latency_s", [])
+    out["latency"] = {
+        "sim_p50_s": lat.get("p50_s"),
+        "sim_p99_s": lat.get("p99_s"),
+        "wall_p50_s": _pct(wall, 50),
+        "wall_p99_s": _pct(wall, 99),
+        "controller_compute_p99_s": ct.get("compute_p99_s"),
+    }
+    if ct:
+        out["controller"] = {
+            "name": ct.get("controller"),
+            "steps": ct.get("steps"),
+            "missing_steps": ct.get("missing_steps"),
+            "saturated_time_s": ct.get("saturated_time_s"),
+        }
+    return out
+
+
+def _ms(x: float | None) -> str:
+    return "n/a" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{1e3 * x:.2f} ms"
+
+
+def format_summary(s: dict[str, Any]) -> str:
+    """Return the summary as a few lines of text."""
+    lines = [f"scenario {s['scenario']} ({s['clock']})"]
+    if "simulated_s" in s:
+        ratio = s.get("realtime_ratio")
+        extra = f", {ratio:.1f}x real time" if ratio else ""
+        lines.append(
+            f"  simulated {s['simulated_s']:.2f} s in {s.get('wall_s') or 0:.2f} s wall{extra}"
+        )
+        o = s["oscillation"]
+        if o.get("damping") is not None:
+            lines.append(
+                f"  interarea oscillation ({s['signal']}): {o['freq_hz']:.3f} Hz, damping "
+                f"{100 * o['damping']:.1f} %, amplitude {o['amplitude']:.4f} pu"
+            )
+        else:
+            lines.append(f"  interarea oscillation ({s['signal']}): no mode found in 0.1-1 Hz")
+        st = o.get("settling_time_s")
+        lines.append(
+            "  settling time (5 % band): " + ("not settled" if st is None else f"{st:.2f} s")
+        )
+        lines.append(
+            f"  time in saturation {s['saturation_time_s']:.3f} s, max |modulation| "
+            f"{s['max_modulation']:.4f} pu"
+        )
+    c, f, lat = s["commands"], s["frames"], s["latency"]
+    lines.append(
+        f"  commands: received {c['received']}, applied {c['applied']}, rejected "
+        f"{sum(c['rejected'].values())}, lost on link {c['link_lost']}, deadline misses "
+        f"{c['deadline_misses']}; watchdog trips {len(s['watchdog_trips_s'])}"
+    )
+    lines.append(
+        f"  frames: {f['pmu_frames']} PMU frames, lost PMU->PDC {f['lost_pmu_to_pdc']}, late at "
+        f"PDC {f['late_at_pdc']}, sets complete {f['sets_complete']} / incomplete "
+        f"{f['sets_incomplete']}, lost PDC->controller {f['lost_pdc_to_controller']}"
+    )
+    lines.append(
+        f"  latency measurement->command: simulated p50 {_ms(lat['sim_p50_s'])} p99 "
+        f"{_ms(lat['sim_p99_s'])}; wall p50 {_ms(lat['wall_p50_s'])} p99 {_ms(lat['wall_p99_s'])}"
+    )
+    return "\n".join(lines)

@@ -1,0 +1,224 @@
+"""Network-free core of ``controller_node``: aligned sets in, exciter commands out.
+
+:class:`WadcCore` receives ``PdcFrame`` messages, passes them through the emulated
+``pdc_to_controller`` link (delays in simulated time), runs a
+:class:`~wadc_ros._controller.DiscreteController` once per reporting period on the newest released
+set and builds ``ExciterCommand`` messages (``header.stamp`` = time tag of the measurements used,
+``seq`` = controller step, ``source`` = controller name) and ``ControllerStatus`` messages.
+Outputs are clipped to the file's limits and never NaN. Times in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+
+from . import _msgs as M
+from ._controller import ControllerModel, DiscreteController, LatencyRecorder
+from ._grid_sim import min_delay_s, steps_ahead
+from ._pmu_pdc_node import LATE_FRAME_ID, STEP_FRAME_ID
+from ._scenario import Scenario
+
+__all__ = ["WadcCore", "pdc_signals"]
+
+_STAT_ERROR = 0xC000
+_Q_INVALID = 128
+
+
+def pdc_signals(msg: Any) -> dict[str, float]:
+    """Return the signals (``docs/conventions.md`` names) carried by a ``PdcFrame``.
+
+    Frames whose STAT data-error bits or INVALID quality flag are set are skipped. Per frame:
+    ``Vm_<bus>``, ``Va_<bus>`` and per line ``P_``, ``Q_``, ``I_<line>`` (pu, rad).
+    """
+    out: dict[str, float] = {}
+    for f in msg.frames:
+        if f.stat & _STAT_ERROR or f.quality & _Q_INVALID:
+            continue
+        out[f"Vm_{f.bus}"] = float(f.voltage_magnitude)
+        out[f"Va_{f.bus}"] = float(f.voltage_angle)
+        n = len(f.line_names)
+        have_s = len(f.active_power) == n and len(f.reactive_power) == n
+        for k, name in enumerate(f.line_names):
+            if k >= len(f.current_magnitude):
+                break
+            out[f"I_{name}"] = float(f.current_magnitude[k])
+            if have_s:
+                out[f"P_{name}"] = float(f.active_power[k])
+                out[f"Q_{name}"] = float(f.reactive_power[k])
+    return out
+
+
+class WadcCore:
+    """The wide-area damping controller of a scenario (no network).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Reporting rate, ``pdc_to_controller`` link, seed and the ``[controller]`` settings.
+    model : ControllerModel
+        The controller read by :func:`~wadc_ros._controller.load_controller_file`.
+    """
+
+    def __init__(self, scenario: Scenario, model: ControllerModel) -> None:
+        spec = scenario.controller
+        self.scenario = scenario
+        self.model = model
+        self.period_s = scenario.period_s
+        self.ctrl = DiscreteController(
+            model,
+            self.period_s,
+            method=spec.method,
+            on_missing=spec.on_missing,
+            decay_time_s=spec.decay_time_s,
+            stale_after_s=spec.stale_after_s,
+            resample=True,
+        )
+        from ._channel import Link
+
+        self.link_config = scenario.links["pdc_to_controller"]
+        self.link = Link(self.link_config, scenario.seed)
+        self.lookahead = steps_ahead(min_delay_s(self.link_config), self.period_s)
+        self.latency = LatencyRecorder()
+        self.compute_s: list[float] = []
+        self.seq = 0
+        self.status_seq = 0
+        self.last_marker = -1  #: highest lockstep step marker received
+        self._newest: tuple[float, dict[str, float], int] | None = None
+        self._used_t: float | None = None
+        self.input_seq = 0
+        self.ignored: Counter[str] = Counter()
+        self.sets_used = 0
+        self.sets_skipped = 0
+        self._missing: list[str] = []
+
+    def on_pdc(self, msg: Any, now_s: float) -> str:
+        """Take one ``PdcFrame``.
+
+        Parameters
+        ----------
+        msg : PdcFrame
+            Aligned set, forwarded late frame or lockstep step marker.
+        now_s : float
+            Arrival time (s, simulated); in lockstep the time of the next step marker.
+
+        Returns
+        -------
+        str
+            ``"marker"``, ``"late"`` (ignored), ``"empty"`` (no usable frame, ignored) or
+            ``"sent"`` (on the link).
+        """
+        fid = msg.header.frame_id
+        if fid == STEP_FRAME_ID:
+            self.last_marker = max(self.last_marker, int(msg.seq))
+            return "marker"
+        if fid == LATE_FRAME_ID:
+            self.ignored["late"] += 1
+            return "late"
+        sig = pdc_signals(msg)
+        if not sig:
+            self.ignored["empty"] += 1
+            return "empty"
+        t_meas = M.stamp_to_ns(msg.header.stamp) * 1e-9
+        self.link.send(int(msg.seq), float(now_s), (t_meas, sig, int(msg.seq)), seq=int(msg.seq))
+        return "sent"
+
+    def required_marker(self, k: int) -> int:
+        """Step marker that must have arrived before command ``k`` is computed (lockstep)."""
+        return k - self.lookahead
+
+    def _take_newest(self, now_s: float) -> tuple[float, dict[str, float], int] | None:
+        for item in self.link.release(now_s + 1e-9):
+            if self._newest is None or item[0] > self._newest[0]:
+                if self._newest is not None and (
+                    self._used_t is None or self._newest[0] > self._used_t
+                ):
+                    self.sets_skipped += 1
+                self._newest = item
+        if self._newest is None or (self._used_t is not None and self._newest[0] <= self._used_t):
+            return None
+        return self._newest
+
+    def step(self, now_s: float) -> Any:
+        """Run one controller step at ``now_s`` (s) and return the ``ExciterCommand``.
+
+        The newest set released by the link and not used before is the input; without one the
+        controller holds or decays (``[controller] on_missing``).
+        """
+        w0 = time.perf_counter()
+        item = self._take_newest(now_s)
+        if item is not None:
+            t_meas, sig, pseq = item
+            y = self.ctrl.step(now_s, sig, t_meas)
+            missing = [s for s in self.model.input_signals if s not in sig]
+            if not missing:
+                self._used_t = t_meas
+                self.sets_used += 1
+                self.input_seq = pseq
+                self.latency.record(t_meas, max(now_s, t_meas))
+            self._missing = missing
+        else:
+            y = self.ctrl.step(now_s, None)
+            self._missing = list(self.model.input_signals)
+        vals = [float(v) if math.isfinite(v) else 0.0 for v in y.values()]
+        stamp_t = self._used_t if self._used_t is not None else now_s
+        cmd = M.ExciterCommand(
+            header=M.Header(stamp=M.stamp_from_ns(round(stamp_t * 1e9)), frame_id=self.model.name),
+            generators=list(y.keys()),
+            values=vals,
+            seq=self.seq & 0xFFFFFFFF,
+            source=self.model.name,
+        )
+        self.seq += 1
+        self.compute_s.append(time.perf_counter() - w0)
+        return cmd
+
+    def status(self, now_s: float) -> Any:
+        """Return a ``ControllerStatus`` message for the current state."""
+        mode = self.ctrl.mode
+        state = {"start": 0, "run": 1, "hold": 2, "decay": 3}.get(mode, 0)
+        age = now_s - self._used_t if self._used_t is not None else math.inf
+        msg = M.ControllerStatus(
+            header=M.Header(stamp=M.stamp_from_ns(round(now_s * 1e9)), frame_id=self.model.name),
+            controller=self.model.name,
+            state=state,
+            seq=self.status_seq & 0xFFFFFFFF,
+            input_seq=self.input_seq & 0xFFFFFFFF,
+            input_age=age if math.isfinite(age) else -1.0,
+            missing_inputs=self._missing,
+            saturated_count=0,
+            compute_time=self.compute_s[-1] if self.compute_s else 0.0,
+            message=mode,
+        )
+        self.status_seq += 1
+        return msg
+
+    def result(self) -> dict[str, Any]:
+        """Return counters and latency figures (JSON-serialisable)."""
+        st = self.ctrl.stats
+        comp = np.asarray(self.compute_s) if self.compute_s else np.array([math.nan])
+        return {
+            "node": "controller",
+            "controller": self.model.name,
+            "steps": st.steps,
+            "missing_steps": st.missing_steps,
+            "stale_steps": st.stale_steps,
+            "held_steps": st.held_steps,
+            "decayed_steps": st.decayed_steps,
+            "saturated_time_s": st.saturated_time_s,
+            "sets_used": self.sets_used,
+            "sets_skipped": self.sets_skipped,
+            "ignored": dict(self.ignored),
+            "link": {
+                "name": self.link_config.name,
+                "sent": self.link.stats.sent,
+                "dropped": self.link.stats.dropped,
+            },
+            "latency_sim": self.latency.summary(),
+            "compute_p50_s": float(np.percentile(comp, 50)),
+            "compute_p99_s": float(np.percentile(comp, 99)),
+        }

@@ -1,0 +1,116 @@
+"""``controller`` node: the wide-area damping controller (adapter over WadcCore).
+
+Subscribes to ``/wadc/pdc/aligned`` (and ``/clock`` in realtime); publishes
+``/wadc/controller/command`` and ``/wadc/controller/status``. Lockstep: one command per step,
+``seq`` = step index, computed once the PDC's step markers guarantee that every set which can
+have crossed the ``pdc_to_controller`` link by then has arrived. Realtime: a command as soon as a
+set is released, and a hold/decay step when none came for 1.5 periods.
+"""
+
+from __future__ import annotations
+
+import time
+
+from . import _msgs as M
+from ._controller import load_controller_file
+from ._node_common import (
+    GRAPH_QOS,
+    NAMESPACE,
+    TOPICS,
+    StopFlag,
+    log,
+    parse_parameters,
+    wait_matched,
+    write_result,
+)
+from ._pmu_pdc_node import STEP_FRAME_ID
+from ._scenario import controller_path, load_scenario
+from ._transport import CLOCK, RELIABLE_DEFAULT, Participant
+from ._wadc_node import WadcCore
+
+NODE = "controller"
+PARAMETERS = {
+    "scenario": "",  # scenario TOML file
+    "domain_id": 0,  # DDS domain (ROS_DOMAIN_ID)
+    "controller_file": "",  # "" = from the scenario
+    "clock": "",  # "" = from the scenario, or lockstep / realtime
+    "wait_subscribers": 1,  # readers of the commands to wait for before starting
+    "expect_recorder": False,  # also wait for one reader of the status topic
+    "start_timeout_s": 60.0,  # wall-clock limit for the start handshake
+    "result_file": "",  # JSON with counters and latencies, written at the end
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the node until SIGTERM; return the exit status."""
+    p = parse_parameters(NODE, PARAMETERS, argv)
+    sc = load_scenario(p["scenario"])
+    lockstep = (p["clock"] or sc.clock) == "lockstep"
+    cfile = controller_path(sc, p["controller_file"])
+    if cfile is None:
+        log(NODE, "no controller file (open loop): nothing to do")
+        return 2
+    core = WadcCore(sc, load_controller_file(cfile, expected_case=sc.case))
+    stop = StopFlag()
+    node = Participant(p["domain_id"], NODE, namespace=NAMESPACE)
+    try:
+        pub_cmd = node.create_publisher(TOPICS["command"], M.ExciterCommand, GRAPH_QOS)
+        pub_st = node.create_publisher(TOPICS["status"], M.ControllerStatus, RELIABLE_DEFAULT)
+        need = [(pub_cmd, p["wait_subscribers"])] + ([(pub_st, 1)] if p["expect_recorder"] else [])
+        if not wait_matched(need, stop, p["start_timeout_s"]):
+            log(NODE, "start handshake timed out or stopped")
+            return 1
+        sub_clock = None if lockstep else node.create_subscription(TOPICS["clock"], M.Clock, CLOCK)
+        sub = node.create_subscription(TOPICS["aligned"], M.PdcFrame, GRAPH_QOS)
+        period, buffered, ref, last_step = sc.period_s, [], None, None
+
+        def emit(now_s: float) -> None:
+            pub_cmd.publish(core.step(now_s))
+            pub_st.publish(core.status(now_s))
+
+        while not stop:
+            msgs = sub.take()
+            if lockstep:
+                for m in msgs:
+                    if m.header.frame_id != STEP_FRAME_ID:
+                        buffered.append(m)
+                        continue
+                    t_k = M.stamp_to_ns(m.header.stamp) * 1e-9
+                    for s in buffered:
+                        core.on_pdc(s, t_k)
+                    buffered.clear()
+                    core.on_pdc(m, t_k)
+                    while (
+                        core.seq <= sc.n_steps
+                        and core.required_marker(core.seq) <= core.last_marker
+                    ):
+                        emit(core.seq * period)
+            else:
+                for c in sub_clock.take():
+                    ref = (M.stamp_to_ns(c.clock) * 1e-9, time.monotonic())
+                if ref is None:
+                    sub.wait(0.01)
+                    continue
+                now = ref[0] + time.monotonic() - ref[1]
+                for m in msgs:
+                    core.on_pdc(m, now)
+                nxt = core.link.next_release_s()
+                if (nxt is not None and nxt <= now + 1e-9) or (
+                    last_step is not None and now - last_step >= 1.5 * period
+                ):
+                    emit(now)
+                    last_step = now
+                elif last_step is None and nxt is None:
+                    last_step = None
+            if not msgs:
+                sub.wait(0.05 if lockstep else 0.002)
+        write_result(
+            p["result_file"], {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
+        )
+        return 0
+    finally:
+        node.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

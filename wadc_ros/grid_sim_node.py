@@ -1,0 +1,127 @@
+"""``grid_sim`` node: the power-system simulation of a scenario (adapter over GridSimCore).
+
+Publishes ``/clock``, ``/wadc/grid/raw_phasors`` (at the PMU reporting instants) and
+``/wadc/grid/modulation``; subscribes to ``/wadc/controller/command``. Lockstep: the grid advances
+one reporting period when the command it needs has arrived or ``deadline_s`` (wall) passed;
+realtime: it follows the wall clock.
+"""
+
+from __future__ import annotations
+
+import time
+
+from . import _msgs as M
+from ._controller import load_controller_file
+from ._grid_sim import GridSimCore
+from ._node_common import (
+    GRAPH_QOS,
+    NAMESPACE,
+    TOPICS,
+    StopFlag,
+    log,
+    parse_parameters,
+    wait_matched,
+    write_result,
+)
+from ._scenario import controller_path, load_scenario
+from ._transport import CLOCK, RELIABLE_DEFAULT, Participant
+
+NODE = "grid_sim"
+PARAMETERS = {
+    "scenario": "",  # scenario TOML file
+    "domain_id": 0,  # DDS domain (ROS_DOMAIN_ID)
+    "controller_file": "",  # "" = from the scenario, "none" = open loop
+    "clock": "",  # "" = from the scenario, or lockstep / realtime
+    "wait_subscribers": 1,  # readers of the raw phasors to wait for before starting
+    "start_timeout_s": 60.0,  # wall-clock limit for the start handshake
+    "deadline_s": 2.0,  # lockstep: wall-clock wait for a command before going on without it
+    "result_file": "",  # JSON with traces and counters, written at the end
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the node until the scenario ends or SIGTERM; return the exit status."""
+    p = parse_parameters(NODE, PARAMETERS, argv)
+    sc = load_scenario(p["scenario"])
+    clock = p["clock"] or sc.clock
+    cfile = controller_path(sc, p["controller_file"])
+    model = load_controller_file(cfile, expected_case=sc.case) if cfile else None
+    core = GridSimCore(
+        sc,
+        allowed_generators=model.generators if model else None,
+        expected_source=model.name if model else None,
+    )
+    stop = StopFlag()
+    node = Participant(p["domain_id"], NODE, namespace=NAMESPACE)
+    try:
+        pub_clock = node.create_publisher(TOPICS["clock"], M.Clock, CLOCK)
+        pub_raw = node.create_publisher(TOPICS["raw"], M.PdcFrame, GRAPH_QOS)
+        pub_mod = node.create_publisher(TOPICS["modulation"], M.ExciterCommand, RELIABLE_DEFAULT)
+        sub_cmd = node.create_subscription(TOPICS["command"], M.ExciterCommand, GRAPH_QOS)
+        markers = [-1]
+        sub_pdc = None
+        if model is None and clock == "lockstep":  # open loop: pace on the PDC's step markers
+            sub_pdc = node.create_subscription(TOPICS["aligned"], M.PdcFrame, GRAPH_QOS)
+        need = [(pub_raw, p["wait_subscribers"])] + ([(sub_cmd, 1)] if model else [])
+        if not wait_matched(need, stop, p["start_timeout_s"]):
+            log(NODE, "start handshake timed out or stopped")
+            return 1
+        t_wall0 = time.monotonic()
+        deadline_misses = 0
+        absent = False
+
+        def take(now_s: float | None) -> None:
+            for msg in sub_cmd.take():
+                reason = core.receive_command(msg, now_s, time.time_ns())
+                if reason != "accepted":
+                    log(NODE, f"command seq {msg.seq} from {msg.source!r} rejected: {reason}")
+            if sub_pdc is not None:
+                for msg in sub_pdc.take():
+                    if msg.header.frame_id == "pdc/step":
+                        markers[0] = max(markers[0], int(msg.seq))
+
+        def publish() -> None:
+            stamp = M.stamp_from_ns(round(core.t * 1e9))
+            pub_clock.publish(M.Clock(clock=stamp))
+            core.note_published(time.time_ns())
+            pub_raw.publish(core.raw_message())
+            pub_mod.publish(core.modulation_message())
+
+        publish()
+        while not core.done and not stop:
+            if clock == "lockstep":
+                sub, have, need_k = (
+                    (sub_cmd, lambda: core.max_seq, core.required_seq())
+                    if model
+                    else (sub_pdc, lambda: markers[0], core.k - 30)
+                )
+                t_dead = time.monotonic() + p["deadline_s"]
+                take(None)
+                while have() < need_k and not absent and not stop:
+                    if time.monotonic() > t_dead:
+                        deadline_misses += 1
+                        absent = True
+                        log(NODE, f"t={core.t:.3f} s: no input for step {need_k}, going on")
+                        break
+                    sub.wait(0.05)
+                    take(None)
+                if absent and have() >= need_k:
+                    absent = False
+            else:
+                target = t_wall0 + core.t + sc.period_s
+                while (left := target - time.monotonic()) > 0 and not stop:
+                    sub_cmd.wait(min(left, 0.005))
+                    take(time.monotonic() - t_wall0)
+                take(time.monotonic() - t_wall0)
+            core.advance_step()
+            publish()
+        res = core.result()
+        res.update(clock=clock, deadline_misses=deadline_misses, wall_s=time.monotonic() - t_wall0)
+        write_result(p["result_file"], res)
+        return 0
+    finally:
+        node.close()
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
