@@ -75,7 +75,7 @@ _BASE_STORE = Stores.ROS2_JAZZY
 
 _SCALARS: dict[str, Any] = {
     "bool": bool,
-    "byte": idl_types.byte,
+    "byte": getattr(idl_types, "byte", idl_types.uint8),  # cyclonedds 0.10 has no byte
     "char": idl_types.uint8,  # rosidl maps .msg char to IDL uint8
     "int8": idl_types.int8,
     "uint8": idl_types.uint8,

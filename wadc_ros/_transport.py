@@ -671,6 +671,11 @@ class Participant:
         ``CYCLONEDDS_URI`` is used when set, else the shipped loopback-only configuration.
     enclave : str
         SROS2 enclave announced in USER_DATA.
+    security : SecurityConfig, optional
+        DDS Security credentials (:class:`wadc_ros._security.SecurityConfig` or any object
+        with ``enclave`` and ``qos_policies()``): the participant gets the ``dds.sec.*`` QoS
+        properties and announces the enclave. Needs a cyclonedds built with DDS Security
+        (``.venv-secure``); the PyPI wheel refuses to create such a participant.
 
     Notes
     -----
@@ -685,6 +690,7 @@ class Participant:
         namespace: str = "/",
         config: str | os.PathLike[str] | None = None,
         enclave: str = "/",
+        security: Any = None,
     ) -> None:
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", node_name):
             msg = f"invalid node name {node_name!r}"
@@ -701,10 +707,16 @@ class Participant:
         self._publishers: list[Publisher] = []
         self._subscriptions: list[Subscription] = []
         self._closed = False
+        policies: list[Any] = []
+        if security is not None:
+            enclave = security.enclave
+            policies = list(security.qos_policies())
+        self.enclave = enclave
         _acquire_domain(self.domain_id, config)
         try:
             self._dp = DomainParticipant(
-                self.domain_id, qos=Qos(Policy.Userdata(f"enclave={enclave};".encode()))
+                self.domain_id,
+                qos=Qos(Policy.Userdata(f"enclave={enclave};".encode()), *policies),
             )
         except Exception:
             _release_domain(self.domain_id)
