@@ -1,0 +1,855 @@
+"""The design pipeline of Zhang & Bose (2008), sec. V: from a design file to a verified controller.
+
+Steps: linearize the case at its operating point; geometric measures of every interarea mode
+over the candidate inputs and outputs (Table II) and the selection of control generators and
+measurements; balanced reduction of the design model (the interarea modes kept exactly);
+the generalized plant of Fig. 2; mixed H2/H-infinity synthesis with regional pole placement
+(:func:`hinfmix`); controller order reduction; verification on the full-order linear model
+(Table III, Figs. 5 and 6); the controller file.
+
+The design file is TOML; see ``design/README.md`` for every key.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+import tomllib
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+
+from ._controller_file import InputSignal, OutputChannel, from_statespace, write_controller
+from ._measures import geometric_measures, signal_kind
+from ._norms import h2_norm, hinf_norm, is_stable
+from ._plant import (
+    DesignPlantError,
+    generalized_plant,
+    reduce_design_model,
+    remove_marginal_modes,
+    weight_from_dict,
+)
+from ._reduction import balanced_truncation
+from ._regions import cone, half_plane, left_bound, region_margin
+from ._synthesis import SynthesisInfeasible, hinfmix
+from ._verify import (
+    closed_loop_matrices,
+    format_mode_table,
+    impulse_responses,
+    interarea_comparison,
+)
+
+__all__ = [
+    "DesignError",
+    "DesignSpec",
+    "DesignResult",
+    "load_design",
+    "design_from_dict",
+    "build_case",
+    "select_signals",
+    "run_design",
+]
+
+_KNOWN = {
+    "name": str,
+    "description": str,
+    "case": str,
+    "controller_file": str,
+    "operating_point": dict,
+    "signals": dict,
+    "weights": dict,
+    "specifications": dict,
+    "reduction": dict,
+    "limits": dict,
+    "robustness": dict,
+}
+
+
+class DesignError(ValueError):
+    """A design file or a design step failed; the message names the cause."""
+
+
+@dataclass
+class DesignSpec:
+    """A parsed design file (see ``design/README.md``)."""
+
+    name: str
+    case: str = "ieee39"
+    description: str = ""
+    controller_file: str | None = None
+    operating_point: dict = field(default_factory=dict)
+    signals: dict = field(default_factory=dict)
+    weights: dict = field(default_factory=dict)
+    specifications: dict = field(default_factory=dict)
+    reduction: dict = field(default_factory=dict)
+    limits: dict = field(default_factory=dict)
+    robustness: dict = field(default_factory=dict)
+    path: Path | None = None
+
+    def get(self, table: str, key: str, default: Any) -> Any:
+        return getattr(self, table).get(key, default)
+
+
+def design_from_dict(doc: Mapping[str, Any], path: Path | None = None) -> DesignSpec:
+    """Validate the top-level structure of a design document."""
+    where = str(path) if path else "<design>"
+    unknown = set(doc) - set(_KNOWN)
+    if unknown:
+        raise DesignError(f"{where}: unknown key(s) {sorted(unknown)}; known: {sorted(_KNOWN)}")
+    if "name" not in doc:
+        raise DesignError(f"{where}: missing 'name'")
+    for k, typ in _KNOWN.items():
+        if k in doc and not isinstance(doc[k], typ):
+            raise DesignError(f"{where}: '{k}' must be a {typ.__name__}, got {doc[k]!r}")
+    return DesignSpec(**{k: doc[k] for k in doc}, path=path)
+
+
+def load_design(path: str | Path) -> DesignSpec:
+    """Read a TOML design file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"{path}: invalid TOML: {exc}") from exc
+    return design_from_dict(doc, path)
+
+
+# ------------------------------------------------------------------------------------ the case
+def shift_dispatch(net, area: Sequence[str], delta_mw: float):
+    """Move ``delta_mw`` of generation into ``area`` (proportionally to the dispatch) and out of
+    the other non-slack generators (proportionally), keeping the total dispatch.
+
+    Parameters
+    ----------
+    net : wadc.grid.Network
+    area : sequence of str
+        Generator names of the receiving area (a positive ``delta_mw`` raises their output).
+    delta_mw : float
+        Transfer in MW.
+
+    Returns
+    -------
+    wadc.grid.Network
+    """
+    names = list(net.gen_names)
+    missing = [g for g in area if g not in names]
+    if missing:
+        raise DesignError(f"unknown generator(s) {missing}")
+    pg = np.asarray(net.pg, dtype=float).copy()
+    slack_rows = set(np.flatnonzero(net.bus_type == 3).tolist())
+    is_slack = np.array([int(r) in slack_rows for r in net.gen_i])
+    ina = np.array([g in area for g in names])
+    rest = ~ina & ~is_slack & net.gen_on
+    if pg[ina].sum() <= 0 or pg[rest].sum() <= 0:
+        raise DesignError("dispatch shift: an area without generation")
+    pg[ina] += delta_mw * pg[ina] / pg[ina].sum()
+    pg[rest] -= delta_mw * pg[rest] / pg[rest].sum()
+    return net.scaled(pg=pg)
+
+
+def build_case(spec: DesignSpec, network=None):
+    """The case of a design with its operating-point overrides applied.
+
+    ``[operating_point]`` keys: ``machine_model``, ``no_controls``, ``machine_damping`` (pu on the
+    machine base, replaces every machine's ``D``), ``load_scale`` (all loads and dispatch scaled),
+    ``transfer_mw`` with ``transfer_area`` (dispatch moved into the area), ``outage`` (a branch
+    ``"16_17"`` out of service).
+    """
+    from dataclasses import replace
+
+    from wadc.grid import load_case
+
+    op = dict(spec.operating_point)
+    known = {
+        "machine_model",
+        "no_controls",
+        "machine_damping",
+        "load_scale",
+        "transfer_mw",
+        "transfer_area",
+        "outage",
+    }
+    unknown = set(op) - known
+    if unknown:
+        raise DesignError(f"[operating_point]: unknown key(s) {sorted(unknown)}")
+    case = load_case(spec.case)
+    if op.get("machine_model") or op.get("no_controls"):
+        case = case.with_overrides(op.get("machine_model"), bool(op.get("no_controls", False)))
+    if "machine_damping" in op:
+        d = float(op["machine_damping"])
+        gens = tuple(replace(g, machine=replace(g.machine, d_pu=d)) for g in case.generators)
+        case = replace(case, generators=gens)
+    net = case.network if network is None else network
+    if network is None:
+        if "load_scale" in op:
+            s = float(op["load_scale"])
+            net = net.scaled(load_scale=np.full(net.n_bus, s), pg=net.pg * s)
+        if "transfer_mw" in op:
+            net = shift_dispatch(
+                net, op.get("transfer_area", ["G4", "G5", "G6", "G7"]), float(op["transfer_mw"])
+            )
+        if "outage" in op:
+            a, b = (int(x) for x in str(op["outage"]).split("_")[:2])
+            net = net.with_branch_status(net.branch_index(a, b), False)
+    return case.with_network(net)
+
+
+# ------------------------------------------------------------------------------- selection
+def _coverage_choice(values: np.ndarray, names: Sequence[str], count: int, pool: int = 12):
+    """Choose ``count`` columns maximising ``sum_k max_{j in set} v[k, j] / max_j v[k, j]``.
+
+    ``values`` is (modes, candidates). Ties are broken by the smallest per-mode coverage.
+    Candidates are restricted to the best ``pool`` of each mode.
+    """
+    v = np.asarray(values, dtype=float)
+    vmax = v.max(axis=1, keepdims=True)
+    vn = v / np.where(vmax > 0, vmax, 1.0)
+    cand: set[int] = set()
+    for k in range(v.shape[0]):
+        cand |= set(np.argsort(-vn[k], kind="stable")[:pool].tolist())
+    best = None
+    for combo in itertools.combinations(sorted(cand), count):
+        cov = vn[:, list(combo)].max(axis=1)
+        key = (round(float(cov.sum()), 12), round(float(cov.min()), 12))
+        if best is None or key > best[0]:
+            best = (key, combo)
+    assert best is not None
+    return [names[j] for j in best[1]], {"score": best[0][0], "min_coverage": best[0][1]}
+
+
+def select_signals(
+    table,
+    generators: Sequence[str],
+    n_gen: int,
+    outputs: Sequence[str],
+    n_meas: int,
+    kinds: Sequence[str],
+):
+    """Automatic selection (measure-based) of control generators and measured signals.
+
+    Generators: the ``n_gen`` inputs (``vref_G3`` or ``tm_G3``) that together best cover the interarea modes by
+    ``gci``; measurements: the ``n_meas`` outputs of the given kinds best covering them by
+    ``goi`` (coverage = per-mode best of the set, normalised by the mode's best candidate).
+    """
+    ii = [j for j, n in enumerate(table.inputs) if n.split("_", 1)[1] in generators]
+    gens, ginfo = _coverage_choice(table.gci[:, ii], list(generators), n_gen)
+    oo = [j for j, n in enumerate(table.outputs) if signal_kind(n) in kinds and n in outputs]
+    onames = [table.outputs[j] for j in oo]
+    meas, minfo = _coverage_choice(table.goi[:, oo], onames, n_meas)
+    return gens, meas, {"generators": ginfo, "measurements": minfo}
+
+
+def format_table2(table, kinds: Sequence[str], top: int = 3) -> str:
+    """Table II of the seed: per interarea mode the most controllable generators and the most
+    observable signal of each kind (geometric measures, 3 significant digits)."""
+    head = ["mode", "f (Hz)", "zeta (%)", "input (gci)"] + [f"{k} (goi)" for k in kinds]
+    rows = []
+    for k in range(table.nmodes):
+        gi = np.argsort(-table.gci[k], kind="stable")
+        per_kind = {}
+        for kind in kinds:
+            js = [j for j, n in enumerate(table.outputs) if signal_kind(n) == kind]
+            js = sorted(js, key=lambda j, k=k: -table.goi[k, j])
+            per_kind[kind] = js
+        for r in range(top):
+            row = (
+                [str(k + 1), f"{table.frequency_hz[k]:.3f}", f"{100 * table.damping_ratio[k]:.2f}"]
+                if r == 0
+                else ["", "", ""]
+            )
+            row.append(f"{table.inputs[gi[r]]} {table.gci[k, gi[r]]:.3g}" if r < len(gi) else "")
+            for kind in kinds:
+                js = per_kind[kind]
+                row.append(
+                    f"{table.outputs[js[r]]} {table.goi[k, js[r]]:.3g}" if r < len(js) else ""
+                )
+            rows.append(row)
+    widths = [max(len(x) for x in col) for col in zip(head, *rows, strict=True)]
+
+    def line(cells):
+        return "  ".join(c.ljust(w) for c, w in zip(cells, widths, strict=True)).rstrip()
+
+    return "\n".join([line(head), "  ".join("-" * w for w in widths)] + [line(r) for r in rows])
+
+
+# ---------------------------------------------------------------------------------- the design
+@dataclass
+class DesignResult:
+    """Everything a design run produced (also written to the output directory as JSON)."""
+
+    spec: DesignSpec
+    generators: list[str]
+    measurements: list[str]
+    regulated: list[str]
+    controller: control.StateSpace
+    controller_full: control.StateSpace
+    report: dict
+    controller_path: Path | None
+    lin: Any = None
+    model: Any = None
+    modal: Any = None
+
+
+def _log(msg: str, quiet: bool) -> None:
+    if not quiet:
+        print(msg, flush=True)
+
+
+def _regions(spec: DesignSpec):
+    sp = spec.specifications
+    regs = []
+    if sp.get("zeta_min", 0.15) is not None:
+        regs.append(cone(float(sp.get("zeta_min", 0.15))))
+    if sp.get("alpha", 0.05) is not None:
+        regs.append(half_plane(float(sp.get("alpha", 0.05))))
+    if sp.get("beta", 20.0) is not None:
+        regs.append(left_bound(float(sp.get("beta", 20.0))))
+    return regs
+
+
+def _resolve_controller_path(spec: DesignSpec, out_dir: Path, override: str | None) -> Path:
+    if override:
+        return Path(override)
+    if spec.controller_file:
+        p = Path(spec.controller_file)
+        if not p.is_absolute() and spec.path is not None:
+            p = spec.path.parent / p
+        return p
+    return out_dir / f"{spec.name}.json"
+
+
+def run_design(
+    spec: DesignSpec,
+    out_dir: str | Path,
+    *,
+    controller_path: str | None = None,
+    plots: bool = True,
+    quiet: bool = False,
+) -> DesignResult:
+    """Run the whole pipeline and write its products.
+
+    Parameters
+    ----------
+    spec : DesignSpec
+        The design (see :func:`load_design`).
+    out_dir : str or Path
+        Directory for the reports (``table2.txt``, ``design.json``, ``modes.txt``, PNGs).
+    controller_path : str, optional
+        Where to write the controller file (default: the design's ``controller_file``,
+        relative to the design file, else ``out_dir/<name>.json``).
+    plots : bool
+        Write the PNG figures.
+    quiet : bool
+        No progress messages.
+
+    Returns
+    -------
+    DesignResult
+
+    Raises
+    ------
+    DesignError
+        Bad input, an unusable plant, an infeasible specification (with the failing constraint
+        sets) or a controller that fails verification; no controller file is written then.
+    """
+    from wadc.grid import DynamicModel, linearize, modal_analysis
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    report: dict[str, Any] = {"name": spec.name, "case": spec.case, "timings_s": {}}
+    sig = spec.signals
+    sp = spec.specifications
+
+    # 1. linear model and interarea modes
+    case = build_case(spec)
+    model = DynamicModel(case)
+    lin = linearize(model)
+    modal = modal_analysis(lin.A, model, [list(g) for g in lin.groups])
+    inter = modal.interarea()
+    if not inter:
+        raise DesignError(f"{spec.case}: no interarea mode found")
+    report["model"] = {
+        "states": int(lin.A.shape[0]),
+        "groups": [list(g) for g in lin.groups],
+        "interarea_modes": [
+            {
+                "freq_hz": m.freq_hz,
+                "damping": m.damping,
+                "eigenvalue": [m.eigenvalue.real, m.eigenvalue.imag],
+            }
+            for m in inter
+        ],
+    }
+    _log(
+        f"[{spec.name}] {spec.case}: {lin.A.shape[0]} states, {len(inter)} interarea modes, "
+        f"groups {[list(g) for g in lin.groups]}",
+        quiet,
+    )
+
+    # 2. geometric measures and selection
+    actuator = sig.get("actuator", "vref")
+    if actuator not in ("vref", "tm"):
+        raise DesignError(f"[signals] actuator must be 'vref' or 'tm', got {actuator!r}")
+    cand_gens = sig.get("candidate_generators", "all")
+    cand_gens = list(model.gen_names) if cand_gens == "all" else list(cand_gens)
+    for g in cand_gens:
+        if g not in model.gen_names:
+            raise DesignError(f"[signals] unknown generator {g!r}; generators: {model.gen_names}")
+    kinds = list(sig.get("candidate_kinds", ["P_", "I_", "dVa_", "w_"]))
+    meas_kinds = list(sig.get("measurement_kinds", ["P_"]))
+    cand_out = [n for n in lin.output_names if signal_kind(n) in set(kinds) | set(meas_kinds)]
+    in_names = [f"{actuator}_{g}" for g in cand_gens]
+    table = geometric_measures(
+        lin.to_statespace(inputs=in_names, outputs=cand_out),
+        modes=[m.eigenvalue for m in inter],
+    )
+    gens_auto, meas_auto, sel_info = select_signals(
+        table,
+        cand_gens,
+        int(sig.get("n_generators", 3)),
+        cand_out,
+        int(sig.get("n_measurements", 1)),
+        meas_kinds,
+    )
+    gens = gens_auto if sig.get("generators", "auto") == "auto" else list(sig["generators"])
+    meas = meas_auto if sig.get("measurements", "auto") == "auto" else list(sig["measurements"])
+    for g in gens:
+        if g not in model.gen_names:
+            raise DesignError(f"[signals] unknown generator {g!r}; generators: {model.gen_names}")
+    for s in meas:
+        if s not in lin.output_names:
+            raise DesignError(
+                f"[signals] unknown signal {s!r} (names as in docs/conventions.md, e.g. P_16_17)"
+            )
+    t2 = format_table2(table, kinds)
+    (out / "table2.txt").write_text(
+        f"{spec.name}: geometric measures of the interarea modes ({spec.case})\n"
+        f"inputs: {actuator} of each generator; outputs: {', '.join(kinds)}\n\n{t2}\n\n"
+        f"automatic selection: generators {gens_auto}, measurements {meas_auto}\n"
+        f"used: generators {gens}, measurements {meas}\n"
+    )
+    rk = {
+        "modes": [
+            {
+                "freq_hz": float(table.frequency_hz[k]),
+                "damping": float(table.damping_ratio[k]),
+                "inputs": sorted(
+                    (
+                        {"signal": n, "gci": float(table.gci[k, j])}
+                        for j, n in enumerate(table.inputs)
+                    ),
+                    key=lambda d: -d["gci"],
+                ),
+                "outputs": {
+                    kind: sorted(
+                        (
+                            {"signal": n, "goi": float(table.goi[k, j])}
+                            for j, n in enumerate(table.outputs)
+                            if signal_kind(n) == kind
+                        ),
+                        key=lambda d: -d["goi"],
+                    )[:10]
+                    for kind in kinds
+                },
+            }
+            for k in range(table.nmodes)
+        ],
+        "automatic": {"generators": gens_auto, "measurements": meas_auto, **sel_info},
+        "used": {"generators": gens, "measurements": meas},
+    }
+    (out / "table2.json").write_text(json.dumps(rk, indent=1))
+    report["selection"] = rk["automatic"] | {"used": rk["used"]}
+    _log(f"[{spec.name}] Table II:\n{t2}", quiet)
+    _log(
+        f"[{spec.name}] selected generators {gens} (auto {gens_auto}), measurements {meas} "
+        f"(auto {meas_auto})",
+        quiet,
+    )
+
+    # 3. design model and its reduction
+    regulated = sig.get("regulated", "auto")
+    if regulated == "auto":
+        ng = len(lin.groups)
+        regulated = [f"dw_coi_1_{j}" for j in range(2, ng + 1)]
+    for s in regulated:
+        if s not in lin.output_names:
+            raise DesignError(f"[signals] unknown regulated output {s!r}")
+    u_names = [f"{actuator}_{g}" for g in gens]
+    G = lin.to_statespace(inputs=u_names, outputs=list(meas) + list(regulated))
+    try:
+        Gs, removed = remove_marginal_modes(G)
+    except DesignPlantError as exc:
+        raise DesignError(str(exc)) from exc
+    red_cfg = spec.reduction
+    plant_order = int(red_cfg.get("plant_order", 12))
+    keep = [m.eigenvalue for m in inter] if red_cfg.get("keep_interarea", True) else []
+    plant_order = min(plant_order, Gs.nstates)
+    t0 = time.perf_counter()
+    rd = reduce_design_model(Gs, plant_order, keep=keep)
+    report["timings_s"]["reduction"] = time.perf_counter() - t0
+    report["reduction"] = {
+        "full_order": int(lin.A.shape[0]),
+        "removed_marginal_eigenvalues": [[float(z.real), float(z.imag)] for z in removed],
+        "order": int(rd.sys.nstates),
+        "kept_interarea_modes": len(keep),
+        "hsv": [float(x) for x in rd.hsv],
+        "error_bound": rd.error_bound,
+        "error_max_sigma": rd.error,
+        "output_scale": dict(zip(G.output_labels, map(float, rd.output_scale), strict=True)),
+        "note": "HSVs, bound and error of the outputs scaled by their peak gains",
+    }
+    _log(
+        f"[{spec.name}] reduction {Gs.nstates} -> {rd.sys.nstates} states (interarea modes "
+        f"kept); HSV {np.array2string(rd.hsv[:14], precision=3)}; error "
+        f"{rd.error:.3g} <= bound {rd.error_bound:.3g}",
+        quiet,
+    )
+
+    # 4. generalized plant (outputs normalised by their peak gains)
+    sc = rd.output_scale
+    ny = len(meas)
+    Gr = control.ss(
+        rd.sys.A,
+        rd.sys.B,
+        np.diag(1.0 / sc) @ np.asarray(rd.sys.C),
+        np.zeros((G.noutputs, G.ninputs)),
+        inputs=u_names,
+        outputs=list(meas) + list(regulated),
+    )
+    wt = spec.weights
+    try:
+        w1 = weight_from_dict(wt.get("w1", {"gain": 1.0, "pole": 3.0}), "W1")
+        w2 = weight_from_dict(wt.get("w2", {"gain": 0.3}), "W2")
+        w3 = weight_from_dict(wt.get("w3", {"gain": 0.1, "zero": 1.0, "pole": 8.0}), "W3")
+        regions = _regions(spec)
+        gp = generalized_plant(
+            Gr, ny, w1, w2, w3, disturbance=wt.get("disturbance", ["input"]), regions=regions
+        )
+    except DesignPlantError as exc:
+        raise DesignError(str(exc)) from exc
+    report["plant"] = {
+        "order": gp.order,
+        "n_w": gp.n_w,
+        "n_u": gp.n_u,
+        "n_zinf": gp.n_zinf,
+        "n_z2": gp.n_z2,
+        "n_y": gp.n_y,
+        "disturbance": list(gp.disturbance),
+        "weights": {"W1": w1.to_dict(), "W2": w2.to_dict(), "W3": w3.to_dict()},
+        "regulated": list(regulated),
+        "note": "measurements and regulated outputs normalised by output_scale (reduction)",
+    }
+
+    # 5. synthesis
+    obj = sp.get("objective", [1.0, 1.0])
+    _log(
+        f"[{spec.name}] hinfmix: generalized plant of order {gp.order} "
+        f"(regions: {', '.join(r.name for r in regions)})",
+        quiet,
+    )
+    t0 = time.perf_counter()
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            res = hinfmix(
+                gp.sys,
+                gp.n_zinf,
+                gp.n_z2,
+                gp.n_y,
+                gp.n_u,
+                regions=regions,
+                objective=(float(obj[0]), float(obj[1])),
+                gamma_max=sp.get("gamma_max"),
+                nu_max=sp.get("nu_max"),
+                backoff=float(sp.get("backoff", 0.01)),
+            )
+    except SynthesisInfeasible as exc:
+        report["infeasible"] = {"failing": list(exc.failing), "status": exc.status}
+        (out / "design.json").write_text(json.dumps(report, indent=1, default=str))
+        raise DesignError(
+            f"{spec.name}: infeasible specification; failing constraint set(s): "
+            f"{'; '.join(exc.failing)}"
+        ) from exc
+    t_syn = time.perf_counter() - t0
+    report["timings_s"]["synthesis"] = t_syn
+    report["synthesis"] = {
+        "gamma_lmi": res.gamma,
+        "nu_lmi": res.nu,
+        "gamma_opt": res.gamma_opt,
+        "nu_opt": res.nu_opt,
+        "hinf_achieved": res.hinf_achieved,
+        "h2_achieved": res.h2_achieved,
+        "cond_I_minus_XY": res.cond_I_minus_XY,
+        "cond_I_minus_XY_opt": res.cond_I_minus_XY_opt,
+        "checks": res.checks,
+        "verified": res.verified,
+        "status": res.status,
+        "solve_time_s": res.solve_time,
+        "iterations": res.iterations,
+        "region_margins": res.region_margins,
+        "extra": {
+            k: (v if isinstance(v, (int, float, str, bool, list)) else str(v))
+            for k, v in res.extra.items()
+        },
+        "warnings": [str(w.message) for w in caught],
+    }
+    _log(
+        f"[{spec.name}] synthesis {t_syn:.1f} s: gamma {res.gamma:.4g} (achieved "
+        f"{res.hinf_achieved:.4g}), nu {res.nu:.4g} (achieved {res.h2_achieved:.4g}), "
+        f"cond(I-XY) {res.cond_I_minus_XY:.3g}, verified {res.verified}",
+        quiet,
+    )
+    if not res.checks.get("stable", False):
+        raise DesignError(
+            f"{spec.name}: the synthesized controller does not stabilize the design plant"
+        )
+
+    # 6. controller in physical units and its order reduction
+    K0 = res.controller
+    Ty = np.diag(1.0 / sc[:ny])
+    Kfull = control.ss(
+        K0.A, np.asarray(K0.B) @ Ty, K0.C, np.asarray(K0.D) @ Ty, inputs=list(meas), outputs=u_names
+    )
+    k_order = int(red_cfg.get("controller_order", 10))
+    if k_order < Kfull.nstates:
+        kr = balanced_truncation(Kfull, k_order)
+        K = control.ss(
+            kr.sys.A,
+            kr.sys.B,
+            kr.sys.C,
+            kr.sys.D,
+            inputs=list(meas),
+            outputs=u_names,
+            states=[f"xk{i + 1}" for i in range(kr.sys.nstates)],
+        )
+        khsv = [float(x) for x in kr.hsv]
+        kbound = kr.error_bound
+    else:
+        K = control.ss(
+            Kfull.A,
+            Kfull.B,
+            Kfull.C,
+            Kfull.D,
+            inputs=list(meas),
+            outputs=u_names,
+            states=[f"xk{i + 1}" for i in range(Kfull.nstates)],
+        )
+        khsv, kbound = [], 0.0
+
+    # 7. verification: design loop with the reduced controller, and full-order model
+    Ksc = control.ss(
+        K.A, np.asarray(K.B) @ np.diag(sc[:ny]), K.C, np.asarray(K.D) @ np.diag(sc[:ny])
+    )
+    from ._synthesis import closed_loop
+
+    cl_red = closed_loop(gp.sys, Ksc, gp.n_y, gp.n_u)
+    poles_red = np.linalg.eigvals(cl_red.A)
+    st_red = is_stable(cl_red)
+    margins_red = {r.name: float(np.max(region_margin(r, poles_red))) for r in regions}
+    hinf_red = hinf_norm(cl_red[: gp.n_zinf, :])[0] if st_red else math.inf
+    cl2 = cl_red[gp.n_zinf :, :]
+    h2_red = h2_norm(control.ss(cl2.A, cl2.B, cl2.C, 0 * np.asarray(cl2.D))) if st_red else math.inf
+    cmp_full, ev_full = interarea_comparison(lin, model, modal, K, u_names, meas)
+    cmp_fullK, ev_fullK = interarea_comparison(lin, model, modal, Kfull, u_names, meas)
+    A_cl = closed_loop_matrices(lin, K, u_names, meas)
+    ev = np.linalg.eigvals(A_cl)
+    ref = np.abs(ev) < 1e-6  # the angle-reference mode (unobservable, unmoved)
+    osc = ev[(ev.imag > 2 * np.pi * 0.05) & ~ref]
+    report["controller_reduction"] = {
+        "order": int(K.nstates),
+        "full_order": int(Kfull.nstates),
+        "hsv": khsv,
+        "error_bound": kbound,
+    }
+    report["verification"] = {
+        "design_loop_reduced_controller": {
+            "stable": bool(st_red),
+            "region_margins": margins_red,
+            "in_region": bool(all(v < 0 for v in margins_red.values())),
+            "hinf": hinf_red,
+            "h2": h2_red,
+        },
+        "full_model": {
+            "max_real_part": float(np.max(ev[~ref].real)),
+            "stable_except_angle_reference": bool(np.max(ev[~ref].real) < 0),
+            "min_damping_oscillatory": float(np.min(-osc.real / np.abs(osc))) if osc.size else None,
+            "interarea": [c.to_dict() for c in cmp_full],
+            "interarea_full_order_controller": [c.to_dict() for c in cmp_fullK],
+        },
+    }
+    tab3 = format_mode_table(
+        cmp_full,
+        f"{spec.name}: interarea modes, full-order model "
+        f"({lin.A.shape[0]} states), controller of order {K.nstates}",
+    )
+    tab3b = format_mode_table(
+        cmp_fullK, f"(with the full-order controller, {Kfull.nstates} states)"
+    )
+    (out / "modes.txt").write_text(tab3 + "\n" + tab3b)
+    _log(tab3 + tab3b, quiet)
+    vf = report["verification"]["full_model"]
+    _log(
+        f"[{spec.name}] full model closed loop: max Re {vf['max_real_part']:.4g} (angle "
+        f"reference excluded), min damping of oscillatory modes "
+        f"{vf['min_damping_oscillatory']:.4f}",
+        quiet,
+    )
+
+    # impulse response (Fig. 6) and controller frequency response (Fig. 5)
+    imp = {}
+    if "tm_G5" in lin.input_names and "w_G5" in lin.output_names:
+        t, y_ol = impulse_responses(lin, None, u_names, meas)
+        _, y_cl = impulse_responses(lin, K, u_names, meas)
+        imp = {"t": t[::10].tolist(), "open": y_ol[::10].tolist(), "closed": y_cl[::10].tolist()}
+        (out / "impulse_w_G5.json").write_text(json.dumps(imp))
+    wgrid = np.logspace(-2, 2, 300)
+    fr = control.frequency_response(K, wgrid)
+    mag = np.asarray(fr.magnitude).reshape(K.noutputs, K.ninputs, -1)
+    ph = np.degrees(np.unwrap(np.asarray(fr.phase).reshape(K.noutputs, K.ninputs, -1), axis=-1))
+    (out / "controller_freqresp.json").write_text(
+        json.dumps(
+            {
+                "omega_rad_s": wgrid.tolist(),
+                "outputs": u_names,
+                "inputs": list(meas),
+                "magnitude": mag.tolist(),
+                "phase_deg": ph.tolist(),
+            }
+        )
+    )
+    if plots:
+        _plots(out, spec.name, K, gens, meas, wgrid, mag, ph, imp)
+
+    # 8. the controller file
+    verified = bool(vf["stable_except_angle_reference"])
+    report["timings_s"]["total"] = time.perf_counter() - t_start
+    lim = spec.limits
+    lo, hi = float(lim.get("output_min", -0.1)), float(lim.get("output_max", 0.1))
+    y0 = {n: float(lin.y0[lin.output_index(n)]) for n in meas}
+    unit = {
+        "P_": "pu",
+        "Q_": "pu",
+        "I_": "pu",
+        "Vm_": "pu",
+        "Va_": "rad",
+        "dVa_": "rad",
+        "w_": "pu",
+    }
+    base = float(case.network.base_mva)
+    inputs = [InputSignal(n, unit.get(signal_kind(n), "pu"), base, y0[n]) for n in meas]
+    outputs = [OutputChannel(g, f"{actuator}_{g}", "pu", lo, hi) for g in gens]
+    design_file = str(spec.path) if spec.path else ""
+    meta = {
+        "design_file": design_file,
+        "specifications": {
+            "zeta_min": sp.get("zeta_min", 0.15),
+            "alpha": sp.get("alpha", 0.05),
+            "beta": sp.get("beta", 20.0),
+            "gamma_max": sp.get("gamma_max"),
+            "nu_max": sp.get("nu_max"),
+            "objective": list(obj),
+            "backoff": float(sp.get("backoff", 0.01)),
+        },
+        "norms": {
+            "gamma_lmi": res.gamma,
+            "nu_lmi": res.nu,
+            "hinf_achieved": res.hinf_achieved,
+            "h2_achieved": res.h2_achieved,
+            "hinf_reduced_controller": hinf_red,
+            "h2_reduced_controller": h2_red,
+        },
+        "conditioning": {
+            "cond_I_minus_XY": res.cond_I_minus_XY,
+            "cond_I_minus_XY_opt": res.cond_I_minus_XY_opt,
+        },
+        "operating_point": dict(spec.operating_point),
+        "generators": gens,
+        "measurements": meas,
+        "plant_order": int(rd.sys.nstates),
+        "controller_order_full": int(Kfull.nstates),
+        "weights": report["plant"]["weights"],
+        "interarea_damping": [
+            {"open": c.open_damping, "closed": c.closed_damping, "freq_hz": c.closed_freq_hz}
+            for c in cmp_full
+        ],
+        "synthesis_time_s": t_syn,
+        "verified_full_model": verified,
+    }
+    report["controller_metadata"] = meta
+    (out / "design.json").write_text(json.dumps(report, indent=1, default=_json_default))
+    if not verified:
+        raise DesignError(
+            f"{spec.name}: the controller does not stabilize the full-order model (max Re "
+            f"{vf['max_real_part']:.4g} 1/s); no controller file written (see {out}/design.json)"
+        )
+    cpath = _resolve_controller_path(spec, out, controller_path)
+    cpath.parent.mkdir(parents=True, exist_ok=True)
+    cspec = from_statespace(
+        K,
+        name=spec.name,
+        inputs=inputs,
+        outputs=outputs,
+        case=spec.case,
+        description=spec.description,
+        metadata=meta,
+    )
+    write_controller(cpath, cspec)
+    _log(f"[{spec.name}] wrote {cpath} and reports in {out}", quiet)
+    return DesignResult(
+        spec, gens, list(meas), list(regulated), K, Kfull, report, cpath, lin, model, modal
+    )
+
+
+def _json_default(x):
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, complex):
+        return [x.real, x.imag]
+    return str(x)
+
+
+def _plots(out: Path, name, K, gens, meas, wgrid, mag, ph, imp) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(gens), figsize=(4 * len(gens), 6), squeeze=False, sharex=True)
+    f = wgrid / (2 * np.pi)
+    for j, g in enumerate(gens):
+        for i, s in enumerate(meas):
+            axes[0, j].semilogx(f, 20 * np.log10(np.maximum(mag[j, i], 1e-300)), label=s)
+            axes[1, j].semilogx(f, ph[j, i], label=s)
+        axes[0, j].set_title(f"{name}: inputs -> {g}")
+        axes[0, j].set_ylabel("gain (dB)")
+        axes[1, j].set_ylabel("phase (deg)")
+        axes[1, j].set_xlabel("frequency (Hz)")
+        axes[0, j].grid(True, which="both", alpha=0.3)
+        axes[1, j].grid(True, which="both", alpha=0.3)
+        axes[0, j].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "controller_freqresp.png", dpi=110)
+    plt.close(fig)
+    if imp:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        ax.plot(imp["t"], imp["open"], label="without WADC")
+        ax.plot(imp["t"], imp["closed"], label=f"with {name}")
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("w_G5 (pu per unit impulse of tm_G5)")
+        ax.set_title("Rotor speed of G5, impulse in the mechanical torque of G5")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / "impulse_w_G5.png", dpi=110)
+        plt.close(fig)

@@ -1,0 +1,250 @@
+"""Verification of a damping controller on the full-order linear model.
+
+The closed loop is ``u = K (y - y0)`` (positive feedback of the measured deviations, the
+convention of :func:`hinfmix` and of the controller file). Interarea modes are tracked from the
+open to the closed loop by their rotor-speed mode shapes (the closed-loop eigenvector with the
+most similar shape within the electromechanical band), which is robust where eigenvalues move
+a lot.
+
+References
+----------
+.. [1] Y. Zhang and A. Bose, "Design of wide-area damping controllers for interarea
+   oscillations", IEEE Trans. Power Systems, 23(3):1136-1143, 2008, Table III, Figs. 5-6.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import control
+import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import linear_sum_assignment
+
+__all__ = [
+    "closed_loop_matrices",
+    "ModeComparison",
+    "track_modes",
+    "interarea_comparison",
+    "format_mode_table",
+    "impulse_responses",
+]
+
+#: Electromechanical band (Hz) searched for the closed-loop images of the modes.
+BAND_HZ = (0.05, 2.5)
+
+
+def closed_loop_matrices(
+    lin,
+    controller: control.StateSpace,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+) -> np.ndarray:
+    """State matrix of the full linear model in closed loop with ``u = K y``.
+
+    Parameters
+    ----------
+    lin : wadc.grid.LinearModel
+        Full-order linear model.
+    controller : control.StateSpace
+        Inputs ``outputs`` (measured signals), outputs ``inputs`` (control inputs).
+    inputs, outputs : sequence of str
+        Names of the plant inputs driven by ``K`` and of the plant outputs it measures.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``[[A + Bu Dk Cy, Bu Ck], [Bk Cy, Ak]]`` (plant states first).
+    """
+    ii = [lin.input_names.index(n) for n in inputs]
+    oo = [lin.output_index(n) for n in outputs]
+    Bu, Cy = lin.B[:, ii], lin.C[oo]
+    if np.any(lin.D[np.ix_(oo, ii)] != 0.0):
+        raise ValueError("closed loop: the plant has a feedthrough from u to y")
+    Ak, Bk, Ck, Dk = (
+        np.atleast_2d(np.asarray(m, float))
+        for m in (controller.A, controller.B, controller.C, controller.D)
+    )
+    nk = controller.nstates
+    Ak, Bk, Ck = Ak.reshape(nk, nk), Bk.reshape(nk, len(oo)), Ck.reshape(len(ii), nk)
+    Dk = Dk.reshape(len(ii), len(oo))
+    return np.block([[lin.A + Bu @ Dk @ Cy, Bu @ Ck], [Bk @ Cy, Ak]])
+
+
+@dataclass(frozen=True)
+class ModeComparison:
+    """One mode in open and closed loop."""
+
+    label: str
+    open_eigenvalue: complex
+    closed_eigenvalue: complex
+    similarity: float
+
+    @staticmethod
+    def _fz(lam: complex) -> tuple[float, float]:
+        return abs(lam.imag) / (2 * np.pi), -lam.real / abs(lam) if lam != 0 else 1.0
+
+    @property
+    def open_freq_hz(self) -> float:
+        return self._fz(self.open_eigenvalue)[0]
+
+    @property
+    def open_damping(self) -> float:
+        return self._fz(self.open_eigenvalue)[1]
+
+    @property
+    def closed_freq_hz(self) -> float:
+        return self._fz(self.closed_eigenvalue)[0]
+
+    @property
+    def closed_damping(self) -> float:
+        return self._fz(self.closed_eigenvalue)[1]
+
+    def to_dict(self) -> dict:
+        return {
+            "mode": self.label,
+            "open": {
+                "eigenvalue": [self.open_eigenvalue.real, self.open_eigenvalue.imag],
+                "freq_hz": self.open_freq_hz,
+                "damping": self.open_damping,
+            },
+            "closed": {
+                "eigenvalue": [self.closed_eigenvalue.real, self.closed_eigenvalue.imag],
+                "freq_hz": self.closed_freq_hz,
+                "damping": self.closed_damping,
+            },
+            "shape_similarity": self.similarity,
+        }
+
+
+def track_modes(
+    open_vectors: np.ndarray,
+    A_cl: np.ndarray,
+    rows: np.ndarray,
+    labels: Sequence[str],
+    open_eigenvalues: Sequence[complex],
+) -> list[ModeComparison]:
+    """Match open-loop modes to closed-loop eigenvalues by their mode shapes.
+
+    Parameters
+    ----------
+    open_vectors : numpy.ndarray
+        Open-loop right eigenvectors of the modes (columns), full plant state.
+    A_cl : numpy.ndarray
+        Closed-loop state matrix, plant states first.
+    rows : numpy.ndarray
+        Plant state rows compared (e.g. the rotor speeds).
+    labels : sequence of str
+        Mode labels.
+    open_eigenvalues : sequence of complex
+        Open-loop eigenvalues (1/s).
+
+    Returns
+    -------
+    list of ModeComparison
+        One-to-one assignment maximising the summed shape similarity
+        ``|s_ol^H s_cl| / (||s_ol|| ||s_cl||)`` over closed-loop eigenvalues in :data:`BAND_HZ`.
+    """
+    lam, V = sla.eig(A_cl)
+    f = lam.imag / (2 * np.pi)
+    cand = np.flatnonzero((f >= BAND_HZ[0]) & (f <= BAND_HZ[1]))
+    S_ol = open_vectors[rows]
+    S_cl = V[np.ix_(rows, cand)]
+    num = np.abs(S_ol.conj().T @ S_cl)
+    den = np.outer(np.linalg.norm(S_ol, axis=0), np.linalg.norm(S_cl, axis=0))
+    sim = num / np.where(den > 0, den, 1.0)
+    # Prefer the nearer eigenvalue among equally similar shapes.
+    dist = np.abs(np.asarray(open_eigenvalues)[:, None] - lam[cand][None, :])
+    cost = -(sim - 1e-3 * dist / (1.0 + dist))
+    r, c = linear_sum_assignment(cost)
+    out = []
+    for i, j in sorted(zip(r, c, strict=True)):
+        out.append(
+            ModeComparison(
+                label=labels[i],
+                open_eigenvalue=complex(open_eigenvalues[i]),
+                closed_eigenvalue=complex(lam[cand[j]]),
+                similarity=float(sim[i, j]),
+            )
+        )
+    return out
+
+
+def interarea_comparison(
+    lin, model, modal, controller, inputs, outputs
+) -> tuple[list[ModeComparison], np.ndarray]:
+    """Open/closed-loop interarea modes of a full linear model (the seed's Table III).
+
+    Returns the comparisons and the closed-loop eigenvalues.
+    """
+    modes = modal.interarea()
+    A_cl = closed_loop_matrices(lin, controller, inputs, outputs)
+    V = modal.right[:, [m.index for m in modes]]
+    rows = np.asarray(model.layout.omega)
+    cmp = track_modes(
+        V, A_cl, rows, [str(i + 1) for i in range(len(modes))], [m.eigenvalue for m in modes]
+    )
+    return cmp, np.linalg.eigvals(A_cl)
+
+
+def format_mode_table(comparisons: Sequence[ModeComparison], title: str = "") -> str:
+    """Text table: mode, open-loop f and zeta, closed-loop f and zeta."""
+    lines = [title] if title else []
+    lines.append(
+        f"{'mode':>4}  {'open f (Hz)':>11} {'open zeta (%)':>13}  "
+        f"{'closed f (Hz)':>13} {'closed zeta (%)':>15}"
+    )
+    for c in comparisons:
+        lines.append(
+            f"{c.label:>4}  {c.open_freq_hz:11.3f} {100 * c.open_damping:13.2f}  "
+            f"{c.closed_freq_hz:13.3f} {100 * c.closed_damping:15.2f}"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def impulse_responses(
+    lin,
+    controller: control.StateSpace | None,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    disturbance: str = "tm_G5",
+    response: str = "w_G5",
+    t_end: float = 20.0,
+    n: int = 2001,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Impulse response of ``response`` to a unit impulse at ``disturbance`` (Fig. 6).
+
+    Parameters
+    ----------
+    lin : wadc.grid.LinearModel
+    controller : control.StateSpace or None
+        ``None`` for the open loop.
+    inputs, outputs : sequence of str
+        Control inputs and measured outputs of the controller.
+    disturbance, response : str
+        Input and output names of ``lin``.
+    t_end : float
+        Final time (s).
+    n : int
+        Number of time points.
+
+    Returns
+    -------
+    t, y : numpy.ndarray
+        Time (s) and response (output unit per unit impulse).
+    """
+    d = lin.input_names.index(disturbance)
+    o = lin.output_index(response)
+    if controller is None:
+        A = lin.A
+        B = lin.B[:, [d]]
+        C = lin.C[[o]]
+    else:
+        A = closed_loop_matrices(lin, controller, inputs, outputs)
+        nk = A.shape[0] - lin.A.shape[0]
+        B = np.vstack([lin.B[:, [d]], np.zeros((nk, 1))])
+        C = np.hstack([lin.C[[o]], np.zeros((1, nk))])
+    t = np.linspace(0.0, t_end, n)
+    res = control.impulse_response(control.ss(A, B, C, np.zeros((1, 1))), T=t)
+    return np.asarray(res.time), np.asarray(res.outputs).reshape(-1)
