@@ -100,8 +100,6 @@ def main(argv: list[str] | None = None) -> int:
                 ):
                     emit(now)
                     last_step = now
-                elif last_step is None and nxt is None:
-                    last_step = None
             if not msgs:
                 sub.wait(0.05 if lockstep else 0.002)
         write_result(
