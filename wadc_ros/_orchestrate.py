@@ -95,10 +95,13 @@ def run_in_process(
     return RunResult(res, summarize(res, scenario))
 
 
-def graph_topics(scenario: Scenario, controller: bool = True) -> list[tuple[str, Any, QosProfile]]:
+def graph_topics(
+    scenario: Scenario, controller: bool = True, pmu_reliable: bool = False
+) -> list[tuple[str, Any, QosProfile]]:
     """Fully qualified topics of a run with their types and the recorder's QoS."""
     deep = QosProfile(depth=5000, reliable=True)
     best = QosProfile(depth=5000, reliable=False)
+    pmu_q = deep if pmu_reliable else best
     ns = NAMESPACE
     out = [
         (TOPICS["clock"], M.Clock, best),
@@ -106,7 +109,7 @@ def graph_topics(scenario: Scenario, controller: bool = True) -> list[tuple[str,
         (resolve_topic_name(TOPICS["modulation"], ns), M.ExciterCommand, deep),
         (resolve_topic_name(TOPICS["aligned"], ns), M.PdcFrame, deep),
     ]
-    out += [(resolve_topic_name(pmu_topic(i), ns), M.PhasorFrame, best) for i in scenario.pmu_ids]
+    out += [(resolve_topic_name(pmu_topic(i), ns), M.PhasorFrame, pmu_q) for i in scenario.pmu_ids]
     if controller:
         out += [
             (resolve_topic_name(TOPICS["command"], ns), M.ExciterCommand, deep),
@@ -172,6 +175,7 @@ def run_scenario(
     timeout_s: float = 600.0,
     workdir: str | os.PathLike[str] | None = None,
     on_started: Any = None,
+    pmu_qos: str = "sensor_data",
 ) -> RunResult:
     """Run a scenario as three node processes over DDS (loopback only) and summarise it.
 
@@ -194,6 +198,8 @@ def run_scenario(
     on_started : callable, optional
         Called as ``on_started(procs)`` with ``{"grid_sim": Popen, ...}`` once all run (tests
         use it to kill a node).
+    pmu_qos : {"sensor_data", "reliable"}
+        QoS of the per-PMU topics.
 
     Returns
     -------
@@ -229,6 +235,7 @@ def run_scenario(
                 + rec_n
                 + (1 if not model and mode == "lockstep" else 0),
                 "expect_recorder": bool(rec_n),
+                "pmu_qos": pmu_qos,
             },
         ),
     }
@@ -261,7 +268,13 @@ def run_scenario(
             att = {Path(scenario_file).name: sc.text.encode()}
             if cfile:
                 att[cfile.name] = cfile.read_bytes()
-            recorder = _Recorder(node, graph_topics(sc, model is not None), Path(record), meta, att)
+            recorder = _Recorder(
+                node,
+                graph_topics(sc, model is not None, pmu_qos == "reliable"),
+                Path(record),
+                meta,
+                att,
+            )
         for name in ("controller", "pmu", "grid_sim"):
             if name not in specs:
                 continue

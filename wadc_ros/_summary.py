@@ -214,6 +214,7 @@ def summarize(
             "steps": ct.get("steps"),
             "missing_steps": ct.get("missing_steps"),
             "saturated_time_s": ct.get("saturated_time_s"),
+            "unmeasured_inputs": ct.get("unmeasured_inputs", []),
         }
     return out
 
@@ -262,4 +263,7 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  latency measurement->command: simulated p50 {_ms(lat['sim_p50_s'])} p99 "
         f"{_ms(lat['sim_p99_s'])}; wall p50 {_ms(lat['wall_p50_s'])} p99 {_ms(lat['wall_p99_s'])}"
     )
+    um = s.get("controller", {}).get("unmeasured_inputs")
+    if um:
+        lines.append(f"  WARNING: controller inputs not measured by any PMU: {', '.join(um)}")
     return "\n".join(lines)

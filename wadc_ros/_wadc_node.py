@@ -95,6 +95,12 @@ class WadcCore:
         self.sets_used = 0
         self.sets_skipped = 0
         self._missing: list[str] = []
+        measured = set()
+        for p in scenario.pmus:
+            measured |= {f"Vm_{p.bus}", f"Va_{p.bus}"}
+            measured |= {f"{q}_{ln}" for ln in p.lines for q in ("P", "Q", "I")}
+        #: controller inputs that no PMU of the scenario measures (the controller cannot run)
+        self.unmeasured = [s for s in model.input_signals if s not in measured]
 
     def on_pdc(self, msg: Any, now_s: float) -> str:
         """Take one ``PdcFrame``.
@@ -211,6 +217,7 @@ class WadcCore:
             "decayed_steps": st.decayed_steps,
             "saturated_time_s": st.saturated_time_s,
             "sets_used": self.sets_used,
+            "unmeasured_inputs": self.unmeasured,
             "sets_skipped": self.sets_skipped,
             "ignored": dict(self.ignored),
             "link": {

@@ -51,6 +51,8 @@ def main(argv: list[str] | None = None) -> int:
         log(NODE, "no controller file (open loop): nothing to do")
         return 2
     core = WadcCore(sc, load_controller_file(cfile, expected_case=sc.case))
+    if core.unmeasured:
+        log(NODE, f"controller inputs not measured by any PMU: {core.unmeasured}")
     stop = StopFlag()
     node = Participant(p["domain_id"], NODE, namespace=NAMESPACE)
     try:
