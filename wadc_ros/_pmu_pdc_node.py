@@ -97,9 +97,18 @@ def msg_to_frame(m: Any) -> CoreFrame:
     )
 
 
-def set_to_msg(s: AlignedSet, seq: int, expected: int, late_count: int) -> Any:
-    """Convert an :class:`~wadc_ros._pmu.AlignedSet` to a ``PdcFrame`` message."""
-    frames = [frame_to_msg(s.frames[k]) for k in sorted(s.frames, key=int)]
+def set_to_msg(
+    s: AlignedSet, seq: int, expected: int, late_count: int, cache: dict | None = None
+) -> Any:
+    """Convert an :class:`~wadc_ros._pmu.AlignedSet` to a ``PdcFrame`` message.
+
+    ``cache`` maps ``(pmu_id, seq)`` to already converted frame messages (entries are used once).
+    """
+    cache = {} if cache is None else cache
+    frames = [
+        cache.pop((k, s.frames[k].seq), None) or frame_to_msg(s.frames[k])
+        for k in sorted(s.frames, key=int)
+    ]
     missing = sorted(int(p) for p in s.missing)
     return M.PdcFrame(
         header=M.Header(stamp=_stamp(s.t_meas), frame_id=LATE_FRAME_ID if s.late else PDC_FRAME_ID),
@@ -147,6 +156,7 @@ class PmuPdcCore:
         self.frames_out = 0
         self._late_seen = 0
         self.push_results: Counter[str] = Counter()
+        self._msg_cache: dict[tuple[str, int], Any] = {}
 
     def on_raw(self, raw: Any) -> list[Any]:
         """Feed one raw-phasor message (from ``grid_sim``); return the new PMU frame messages.
@@ -179,7 +189,9 @@ class PmuPdcCore:
             if frame is None:
                 continue
             self.links[int(m.pmu_id)].send(frame.seq, frame.t_meas, frame, seq=frame.seq)
-            out.append(frame_to_msg(frame))
+            msg = frame_to_msg(frame)
+            self._msg_cache[(frame.pmu_id, frame.seq)] = msg
+            out.append(msg)
             self.frames_out += 1
         return out
 
@@ -193,9 +205,12 @@ class PmuPdcCore:
         for s in self.pdc.poll(now_s + 1e-9):
             late = self.pdc.stats.late - self._late_seen
             self._late_seen = self.pdc.stats.late
-            out.append(set_to_msg(s, self.seq, n, late))
+            out.append(set_to_msg(s, self.seq, n, late, self._msg_cache))
             if not s.late:
                 self.seq += 1
+        if len(self._msg_cache) > 64 * n:  # frames that never made it into a set
+            for key in list(self._msg_cache)[: len(self._msg_cache) - 8 * n]:
+                del self._msg_cache[key]
         return out
 
     def next_release_s(self) -> float | None:

@@ -83,8 +83,9 @@ def main(argv: list[str] | None = None) -> int:
         def publish() -> None:
             stamp = M.stamp_from_ns(round(core.t * 1e9))
             pub_clock.publish(M.Clock(clock=stamp))
+            raw = core.raw_message()
             core.note_published(time.time_ns())
-            pub_raw.publish(core.raw_message())
+            pub_raw.publish(raw)
             pub_mod.publish(core.modulation_message())
 
         publish()

@@ -63,12 +63,14 @@ def main(argv: list[str] | None = None) -> int:
             for raw in msgs:
                 t_k = M.stamp_to_ns(raw.header.stamp) * 1e-9
                 ref = (t_k, time.monotonic())
-                for f in core.on_raw(raw):
-                    pubs[f.pmu_id].publish(f)
+                frames = core.on_raw(raw)
+                now = t_k if lockstep else ref[0] + time.monotonic() - ref[1]
+                for s in core.poll(now):  # the aligned sets first: they are the critical path
+                    pub_pdc.publish(s)
                 if lockstep:
-                    for s in core.poll(t_k):
-                        pub_pdc.publish(s)
                     pub_pdc.publish(step_marker(t_k, int(raw.seq)))
+                for f in frames:
+                    pubs[f.pmu_id].publish(f)
             if not lockstep and ref is not None:
                 now = ref[0] + time.monotonic() - ref[1]
                 for s in core.poll(now):
