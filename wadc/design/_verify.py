@@ -26,6 +26,7 @@ __all__ = [
     "closed_loop_matrices",
     "ModeComparison",
     "track_modes",
+    "track_by_continuation",
     "interarea_comparison",
     "format_mode_table",
     "impulse_responses",
@@ -171,21 +172,81 @@ def track_modes(
     return out
 
 
+def track_by_continuation(
+    lin,
+    controller: control.StateSpace,
+    inputs: Sequence[str],
+    outputs: Sequence[str],
+    eigenvalues: Sequence[complex],
+    steps: int = 40,
+) -> list[complex]:
+    """Follow eigenvalues from the open to the closed loop along ``u = k K y``, ``k: 0 -> 1``.
+
+    At ``k = 0`` the eigenvalues of the loop are those of the plant and of the controller; the
+    gain is raised in ``steps`` steps (halved locally where an eigenvalue moves more than a
+    tenth of its distance to the nearest other eigenvalue) and each tracked eigenvalue is
+    matched to the nearest one at the next gain. This root-locus continuation identifies the
+    closed-loop image of each mode even where modes of similar frequency exchange shapes.
+
+    Returns
+    -------
+    list of complex
+        The closed-loop eigenvalues (1/s), one per entry of ``eigenvalues``.
+    """
+    K = controller
+
+    def eigs(k: float) -> np.ndarray:
+        Kk = control.ss(K.A, K.B, k * np.asarray(K.C), k * np.asarray(K.D))
+        return np.linalg.eigvals(closed_loop_matrices(lin, Kk, inputs, outputs))
+
+    cur = np.array([complex(z) for z in eigenvalues])
+    # start from the actual eigenvalues at k = 0
+    e0 = eigs(0.0)
+    cur = np.array([e0[np.argmin(np.abs(e0 - z))] for z in cur])
+    k, dk = 0.0, 1.0 / steps
+    while k < 1.0 - 1e-12:
+        step = min(dk, 1.0 - k)
+        e = eigs(k + step)
+        nxt = np.array([e[np.argmin(np.abs(e - z))] for z in cur])
+        # ambiguity check: the next eigenvalue must be clearly nearer than the second nearest
+        ok = True
+        for z in cur:
+            d = np.sort(np.abs(e - z))
+            if len(d) > 1 and d[0] > 0.5 * d[1] and step > 1e-4:
+                ok = False
+                break
+        if not ok:
+            dk = step / 2
+            continue
+        cur, k = nxt, k + step
+        dk = min(2 * step, 1.0 / steps)
+    return [complex(z) for z in cur]
+
+
 def interarea_comparison(
     lin, model, modal, controller, inputs, outputs
 ) -> tuple[list[ModeComparison], np.ndarray]:
     """Open/closed-loop interarea modes of a full linear model (the seed's Table III).
 
-    Returns the comparisons and the closed-loop eigenvalues.
+    The closed-loop image of each mode is found by root-locus continuation
+    (:func:`track_by_continuation`); ``similarity`` is the rotor-speed mode-shape similarity of
+    the open- and closed-loop eigenvectors. Returns the comparisons and the closed-loop
+    eigenvalues.
     """
     modes = modal.interarea()
     A_cl = closed_loop_matrices(lin, controller, inputs, outputs)
-    V = modal.right[:, [m.index for m in modes]]
+    lam_cl, V_cl = sla.eig(A_cl)
     rows = np.asarray(model.layout.omega)
-    cmp = track_modes(
-        V, A_cl, rows, [str(i + 1) for i in range(len(modes))], [m.eigenvalue for m in modes]
-    )
-    return cmp, np.linalg.eigvals(A_cl)
+    closed = track_by_continuation(lin, controller, inputs, outputs, [m.eigenvalue for m in modes])
+    out = []
+    for i, (m, z) in enumerate(zip(modes, closed, strict=True)):
+        j = int(np.argmin(np.abs(lam_cl - z)))
+        s_ol = modal.right[rows, m.index]
+        s_cl = V_cl[rows, j]
+        den = np.linalg.norm(s_ol) * np.linalg.norm(s_cl)
+        sim = float(abs(np.vdot(s_ol, s_cl)) / den) if den > 0 else 0.0
+        out.append(ModeComparison(str(i + 1), complex(m.eigenvalue), complex(lam_cl[j]), sim))
+    return out, lam_cl
 
 
 def format_mode_table(comparisons: Sequence[ModeComparison], title: str = "") -> str:
