@@ -63,6 +63,8 @@ if [ ! -x "$VENV/bin/python" ]; then
     log "creating $VENV with $($PY --version)"
     "$PY" -m venv "$VENV"
 fi
+# Keep git and ruff (which honours .gitignore files) out of the venv, as Python >= 3.13 does.
+[ -f "$VENV/.gitignore" ] || echo "*" >"$VENV/.gitignore"
 VPY="$VENV/bin/python"
 "$VPY" -m pip install -q --upgrade pip setuptools wheel >/dev/null
 

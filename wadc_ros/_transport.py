@@ -22,6 +22,7 @@ Examples
 
 from __future__ import annotations
 
+import ctypes
 import os
 import re
 import threading
@@ -338,6 +339,36 @@ def _delete_entity(entity: Entity | None) -> None:
         entity._delete(ref)
 
 
+class _MatchedStatus(ctypes.Structure):
+    # dds_publication_matched_status_t and dds_subscription_matched_status_t
+    _fields_ = [
+        ("total_count", ctypes.c_uint32),
+        ("total_count_change", ctypes.c_int32),
+        ("current_count", ctypes.c_uint32),
+        ("current_count_change", ctypes.c_int32),
+        ("last_handle", ctypes.c_uint64),
+    ]
+
+
+def _matched_count(endpoint: Entity, kind: str) -> int:
+    """Current matched count of a writer (``publication``) or reader (``subscription``).
+
+    cyclonedds-python 0.10 (the build with DDS Security) lacks ``get_*_matched_status``; the C
+    function is called directly there.
+    """
+    method = getattr(endpoint, f"get_{kind}_matched_status", None)
+    if method is not None:
+        return int(method().current_count)
+    from cyclonedds.internal import load_cyclonedds
+
+    status = _MatchedStatus()
+    fn = getattr(load_cyclonedds(), f"dds_get_{kind}_matched_status")
+    ret = fn(ctypes.c_int32(endpoint._ref), ctypes.byref(status))
+    if ret < 0:
+        raise DDSException(ret, f"dds_get_{kind}_matched_status")
+    return int(status.current_count)
+
+
 def _gid(entity: Entity) -> bytes:
     """The 16-byte DDS GUID of an entity, which rmw uses as the gid."""
     return entity.guid.bytes
@@ -444,7 +475,7 @@ class Publisher:
     def subscription_count(self) -> int:
         """Number of matched readers."""
         assert self._writer is not None
-        return self._writer.get_publication_matched_status().current_count
+        return _matched_count(self._writer, "publication")
 
     def wait_for_subscribers(self, count: int = 1, timeout_s: float = 5.0) -> bool:
         """Wait until at least ``count`` readers are matched.
@@ -562,7 +593,7 @@ class Subscription:
     def publisher_count(self) -> int:
         """Number of matched writers."""
         assert self._reader is not None
-        return self._reader.get_subscription_matched_status().current_count
+        return _matched_count(self._reader, "subscription")
 
     @property
     def deadline_missed_count(self) -> int:
