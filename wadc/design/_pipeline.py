@@ -235,9 +235,10 @@ def select_signals(
 ):
     """Automatic selection (measure-based) of control generators and measured signals.
 
-    Generators: the ``n_gen`` inputs (``vref_G3`` or ``tm_G3``) that together best cover the interarea modes by
-    ``gci``; measurements: the ``n_meas`` outputs of the given kinds best covering them by
-    ``goi`` (coverage = per-mode best of the set, normalised by the mode's best candidate).
+    Generators: the ``n_gen`` inputs (``vref_G3`` or ``tm_G3``) that together best cover the
+    interarea modes by ``gci``; measurements: the ``n_meas`` outputs of the given kinds best
+    covering them by ``goi`` (coverage = per-mode best of the set, normalised by the mode's
+    best candidate).
     """
     ii = [j for j, n in enumerate(table.inputs) if n.split("_", 1)[1] in generators]
     gens, ginfo = _coverage_choice(table.gci[:, ii], list(generators), n_gen)
@@ -709,8 +710,10 @@ def run_design(
     if "tm_G5" in lin.input_names and "w_G5" in lin.output_names:
         t, y_ol = impulse_responses(lin, None, u_names, meas)
         _, y_cl = impulse_responses(lin, K, u_names, meas)
-        imp = {"t": t[::10].tolist(), "open": y_ol[::10].tolist(), "closed": y_cl[::10].tolist()}
-        (out / "impulse_w_G5.json").write_text(json.dumps(imp))
+        imp = {"t": t.tolist(), "open": y_ol.tolist(), "closed": y_cl.tolist()}
+        (out / "impulse_w_G5.json").write_text(
+            json.dumps({k: v[::5] for k, v in imp.items()} | {"disturbance": "tm_G5"})
+        )
     wgrid = np.logspace(-2, 2, 300)
     fr = control.frequency_response(K, wgrid)
     mag = np.asarray(fr.magnitude).reshape(K.noutputs, K.ninputs, -1)

@@ -216,7 +216,8 @@ def remove_marginal_modes(
         bad = [sys.output_labels[i] for i in np.flatnonzero(rel > rtol)]
         raise DesignPlantError(
             f"design plant: eigenvalue(s) {np.round(lam_u, 6)} with Re >= -{cutoff:g} are seen "
-            f"by the output(s) {bad} (relative coupling {rel.max():.2g} > {rtol:g}); the design plant must be stable (use signals that do not "
+            f"by the output(s) {bad} (relative coupling {rel.max():.2g} > {rtol:g}); the design "
+            "plant must be stable (use signals that do not "
             "see the absolute rotor angle, e.g. line flows, angle differences, speeds)"
         )
     out = control.ss(T11, Bs, Cs, D, inputs=list(sys.input_labels), outputs=list(sys.output_labels))

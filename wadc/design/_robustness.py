@@ -40,7 +40,7 @@ class OperatingPoint:
 def heavily_loaded_lines(case, count: int = 5, exclude_transformers: bool = True) -> list[str]:
     """The ``count`` lines with the largest active-power flow at the nominal operating point.
 
-    Branches whose outage islands a bus (radial connections) are skipped.
+    Branches whose outage splits the network into islands are skipped.
     """
     from wadc.grid import solve_power_flow
 
@@ -50,19 +50,27 @@ def heavily_loaded_lines(case, count: int = 5, exclude_transformers: bool = True
     names = net.branch_names()
     order = np.argsort(-p)
     out = []
-    deg = {}
-    for a, b in zip(net.f, net.t, strict=True):
-        deg[int(a)] = deg.get(int(a), 0) + 1
-        deg[int(b)] = deg.get(int(b), 0) + 1
     for k in order:
         if exclude_transformers and net.ratio[k] not in (0.0, 1.0):
             continue
-        if min(deg[int(net.f[k])], deg[int(net.t[k])]) < 2:
+        if not _connected_without(net, int(k)):
             continue
         out.append(names[k])
         if len(out) == count:
             break
     return out
+
+
+def _connected_without(net, k: int) -> bool:
+    """Whether the network stays connected with branch ``k`` out of service."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+
+    on = np.asarray(net.in_service, bool).copy()
+    on[k] = False
+    fi, ti = np.asarray(net.fi)[on], np.asarray(net.ti)[on]
+    g = sp.coo_matrix((np.ones(len(fi)), (fi, ti)), shape=(net.n_bus, net.n_bus))
+    return connected_components(g, directed=False)[0] == 1
 
 
 def operating_points(spec: DesignSpec, case) -> list[OperatingPoint]:
