@@ -1,0 +1,324 @@
+"""Application-level defences: every check of CommandGuard and FrameGuard, accept and reject."""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import pytest
+
+from wadc_ros import _msgs as M
+from wadc_ros._defence import (
+    CommandGuard,
+    CommandGuardConfig,
+    FrameGuard,
+    FrameGuardConfig,
+    Reason,
+    RejectionLog,
+)
+from wadc_ros._pmu import PhasorFrame as CoreFrame
+
+NS = 1_000_000_000
+
+
+def cmd(seq: int, t: float, values=(0.01,), gens=("G3",), source: str = "C1") -> M.ExciterCommand:
+    return M.ExciterCommand(
+        header=M.Header(stamp=M.stamp_from_ns(round(t * NS)), frame_id=source),
+        generators=list(gens),
+        values=list(values),
+        seq=seq,
+        source=source,
+    )
+
+
+def frame(seq: int, t: float, pmu: int = 3, **kw) -> M.PhasorFrame:
+    base = dict(
+        voltage_magnitude=1.02,
+        voltage_angle=-0.2,
+        frequency=60.0,
+        rocof=0.0,
+        line_names=["16_17"],
+        current_magnitude=[0.5],
+        current_angle=[0.1],
+    )
+    base.update(kw)
+    return M.PhasorFrame(
+        header=M.Header(stamp=M.stamp_from_ns(round(t * NS)), frame_id=f"PMU{pmu}"),
+        pmu_id=pmu,
+        bus=16,
+        seq=seq,
+        **base,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Commands
+# --------------------------------------------------------------------------------------------
+def test_command_accepted_and_counted():
+    g = CommandGuard(CommandGuardConfig(allowed_sources=("C1",)))
+    for k in range(5):
+        assert g.check(cmd(k, 1.0 + 0.02 * k), now_s=1.0 + 0.02 * k + 0.01)
+    assert g.log.accepted["commands"] == 5 and g.log.total() == 0
+
+
+def test_replayed_command_rejected():
+    g = CommandGuard()
+    for k in range(1, 4):
+        assert g.check(cmd(k, 0.02 * k), now_s=0.02 * k)
+    replay = cmd(2, 0.08)  # an old sequence number, even with a fresh stamp
+    v = g.check(replay, now_s=0.08)
+    assert not v and v.reason is Reason.REPLAYED_SEQ
+    dup = cmd(3, 0.08)
+    assert g.check(dup, now_s=0.08).reason is Reason.REPLAYED_SEQ
+    assert g.check(cmd(4, 0.08), now_s=0.08)
+    assert g.log.total(reason=Reason.REPLAYED_SEQ) == 2
+
+
+def test_replay_of_recorded_commands_is_stale():
+    g = CommandGuard(CommandGuardConfig(freshness_s=0.2))
+    recorded = [cmd(k, 0.02 * k) for k in range(10)]
+    for k, c in enumerate(recorded):
+        assert g.check(c, now_s=0.02 * k + 0.01)
+    # Replayed 5 s later, after the controller fell silent: the sequence check may reset after
+    # seq_reset_after_s, but the stamps are old.
+    for c in recorded:
+        assert g.check(c, now_s=5.0).reason is Reason.STALE
+
+
+def test_delayed_command_rejected():
+    g = CommandGuard(CommandGuardConfig(freshness_s=0.1))
+    assert g.check(cmd(1, 1.0), now_s=1.099)
+    v = g.check(cmd(2, 1.02), now_s=1.3)
+    assert v.reason is Reason.STALE and "age 0.280" in v.detail
+
+
+def test_future_stamp_rejected():
+    g = CommandGuard(CommandGuardConfig(future_tolerance_s=0.01))
+    assert g.check(cmd(1, 1.0), now_s=1.0)
+    assert g.check(cmd(2, 1.5), now_s=1.0).reason is Reason.FUTURE
+
+
+def test_rogue_source_rejected():
+    g = CommandGuard(CommandGuardConfig(allowed_sources=("C1",)))
+    v = g.check(cmd(1, 1.0, source="evil"), now_s=1.0)
+    assert v.reason is Reason.UNKNOWN_SOURCE and "evil" in v.detail
+    assert g.log.by_source[("commands", "evil", Reason.UNKNOWN_SOURCE)] == 1
+    # The rogue's commands leave the legitimate source's sequence alone.
+    assert g.check(cmd(1, 1.0), now_s=1.0)
+
+
+def test_unknown_generator_rejected():
+    g = CommandGuard(CommandGuardConfig(allowed_generators=("G3", "G10")))
+    assert g.check(cmd(1, 0.0, values=(0.01, 0.0), gens=("G3", "G10")), now_s=0.0)
+    assert g.check(cmd(2, 0.0, gens=("G1",)), now_s=0.0).reason is Reason.UNKNOWN_GENERATOR
+
+
+def test_bounds():
+    g = CommandGuard(CommandGuardConfig(max_abs_pu=0.05, max_rate_pu_per_s=None))
+    assert g.check(cmd(1, 0.0, values=(0.05,)), now_s=0.0)
+    assert g.check(cmd(2, 0.02, values=(-0.05,)), now_s=0.02)
+    v = g.check(cmd(3, 0.04, values=(0.0501,)), now_s=0.04)
+    assert v.reason is Reason.OUT_OF_BOUNDS and "G3" in v.detail
+
+
+def test_rate_of_change():
+    g = CommandGuard(CommandGuardConfig(max_abs_pu=0.1, max_rate_pu_per_s=1.0))
+    assert g.check(cmd(1, 0.00, values=(0.00,)), now_s=0.00)
+    assert g.check(cmd(2, 0.02, values=(0.02,)), now_s=0.02)  # 1 pu/s: at the limit
+    v = g.check(cmd(3, 0.04, values=(0.05,)), now_s=0.04)  # 1.5 pu/s
+    assert v.reason is Reason.RATE_OF_CHANGE
+    # The reference stays at the last accepted value: a slower ramp from there is fine.
+    assert g.check(cmd(4, 0.06, values=(0.05,)), now_s=0.06)
+
+
+def test_malformed_and_nan():
+    g = CommandGuard()
+    assert g.check(cmd(1, 0.0, values=(0.1, 0.0)), now_s=0.0).reason is Reason.MALFORMED
+    assert g.check(cmd(2, 0.0, values=(), gens=()), now_s=0.0).reason is Reason.MALFORMED
+    assert g.check(cmd(3, 0.0, values=(math.nan,)), now_s=0.0).reason is Reason.NOT_FINITE
+    assert g.check(cmd(4, 0.0, values=(math.inf,)), now_s=0.0).reason is Reason.NOT_FINITE
+    assert g.check(cmd(5, 0.0), now_s=0.0)
+
+
+def test_flood_rate_limited():
+    g = CommandGuard(CommandGuardConfig(max_per_s=50, max_rate_pu_per_s=None))
+    verdicts = [g.check(cmd(k, 0.001 * k), now_s=0.001 * k) for k in range(1, 501)]
+    accepted = sum(bool(v) for v in verdicts)
+    assert accepted == 50
+    assert g.log.total(reason=Reason.RATE_LIMITED) == 450
+    # After the window has passed, the source gets through again.
+    assert g.check(cmd(1000, 2.0), now_s=2.0)
+
+
+def test_flood_from_one_source_does_not_block_another():
+    cfg = CommandGuardConfig(max_per_s=10, allowed_sources=("C1", "C2"))
+    g = CommandGuard(cfg)
+    for k in range(100):
+        g.check(cmd(k, 0.0, source="C2"), now_s=0.0)
+    assert g.check(cmd(1, 0.0, source="C1"), now_s=0.0)
+
+
+def test_restarted_controller_accepted_after_silence():
+    g = CommandGuard(CommandGuardConfig(seq_reset_after_s=1.0))
+    for k in range(100, 105):
+        assert g.check(cmd(k, 0.02 * k), now_s=0.02 * k)
+    t = 0.02 * 104
+    assert g.check(cmd(0, t + 0.5), now_s=t + 0.5).reason is Reason.REPLAYED_SEQ
+    assert g.check(cmd(0, t + 1.5), now_s=t + 1.5)  # silent for 1.5 s > 1 s: a new session
+    assert g.check(cmd(1, t + 1.52), now_s=t + 1.52)
+    never = CommandGuard(CommandGuardConfig(seq_reset_after_s=None))
+    assert never.check(cmd(5, 0.0), now_s=0.0)
+    assert never.check(cmd(0, 100.0), now_s=100.0).reason is Reason.REPLAYED_SEQ
+
+
+def test_rejections_logged_with_reason(caplog):
+    log = RejectionLog(log_first=2)
+    g = CommandGuard(CommandGuardConfig(allowed_sources=("C1",)), log=log)
+    with caplog.at_level(logging.DEBUG, logger="wadc_ros.defence"):
+        for k in range(5):
+            g.check(cmd(k, 0.0, source="rogue"), now_s=0.0)
+    warnings = [r for r in caplog.records if r.levelno == logging.WARNING]
+    debug = [r for r in caplog.records if r.levelno == logging.DEBUG]
+    assert len(warnings) == 2 and len(debug) == 3
+    assert "unknown_source" in warnings[0].getMessage()
+    assert "rogue" in warnings[0].getMessage()
+    assert log.as_dict() == {"commands": {"unknown_source": 5}}
+    assert [r.reason for r in log.recent] == [Reason.UNKNOWN_SOURCE] * 5
+
+
+def test_command_config_from_dict():
+    cfg = CommandGuardConfig.from_dict(
+        {"allowed_sources": ["C1"], "freshness_s": 0.3, "max_per_s": 100, "max_rate_pu_per_s": None}
+    )
+    assert (
+        cfg.allowed_sources == ("C1",) and cfg.freshness_s == 0.3 and cfg.max_rate_pu_per_s is None
+    )
+    with pytest.raises(ValueError, match=r"field 'freshness_s' must be > 0, got -1"):
+        CommandGuardConfig.from_dict({"freshness_s": -1})
+    with pytest.raises(ValueError, match=r"unknown field 'freshnes_s' \(value 0.3\)"):
+        CommandGuardConfig.from_dict({"freshnes_s": 0.3})
+    with pytest.raises(ValueError, match=r"field 'allowed_sources' must be a list, got 'C1'"):
+        CommandGuardConfig.from_dict({"allowed_sources": "C1"})
+    with pytest.raises(ValueError, match=r"field 'max_abs_pu' must be a number, got True"):
+        CommandGuardConfig.from_dict({"max_abs_pu": True})
+
+
+# --------------------------------------------------------------------------------------------
+# Frames
+# --------------------------------------------------------------------------------------------
+def test_frames_accepted():
+    g = FrameGuard(FrameGuardConfig(allowed_pmus=(3, 4)))
+    for k in range(60):
+        t = k / 60
+        assert g.check(frame(k, t, voltage_angle=-0.2 + 0.01 * math.sin(k)), now_s=t + 0.03)
+    assert g.log.accepted["frames"] == 60
+
+
+def test_unknown_pmu_rejected():
+    g = FrameGuard(FrameGuardConfig(allowed_pmus=(3,)))
+    v = g.check(frame(0, 0.0, pmu=99), now_s=0.0)
+    assert v.reason is Reason.UNKNOWN_PMU
+    assert g.log.by_source[("frames", "pmu 99", Reason.UNKNOWN_PMU)] == 1
+
+
+@pytest.mark.parametrize(
+    ("kw", "reason"),
+    [
+        ({"frequency": 54.9}, Reason.FREQUENCY_RANGE),
+        ({"frequency": 65.1}, Reason.FREQUENCY_RANGE),
+        ({"rocof": -12.0}, Reason.ROCOF_RANGE),
+        ({"voltage_magnitude": 1.6}, Reason.MAGNITUDE_RANGE),
+        ({"voltage_magnitude": -0.1}, Reason.MAGNITUDE_RANGE),
+        ({"voltage_magnitude": math.nan}, Reason.NOT_FINITE),
+        ({"frequency": math.nan}, Reason.NOT_FINITE),
+        ({"current_magnitude": [math.inf]}, Reason.NOT_FINITE),
+    ],
+)
+def test_frame_ranges(kw, reason):
+    g = FrameGuard()
+    assert g.check(frame(0, 0.0), now_s=0.0)
+    assert g.check(frame(1, 0.02, **kw), now_s=0.02).reason is reason
+    assert g.check(frame(2, 0.04, frequency=59.5, voltage_magnitude=0.3), now_s=0.04)
+
+
+def test_stale_and_future_frames():
+    g = FrameGuard(FrameGuardConfig(stale_s=0.1, future_tolerance_s=0.01))
+    assert g.check(frame(0, 1.0), now_s=1.1)
+    assert g.check(frame(1, 1.0), now_s=1.2).reason is Reason.STALE
+    assert g.check(frame(2, 1.5), now_s=1.2).reason is Reason.FUTURE
+
+
+def test_replayed_frames_rejected():
+    g = FrameGuard()
+    for k in range(5):
+        assert g.check(frame(k, k / 60), now_s=k / 60)
+    assert g.check(frame(2, 5 / 60), now_s=5 / 60).reason is Reason.REPLAYED_SEQ
+    off = FrameGuard(FrameGuardConfig(require_increasing_seq=False))
+    assert off.check(frame(5, 0.0), now_s=0.0) and off.check(frame(5, 0.0), now_s=0.0)
+
+
+def test_false_data_angle_jump_flagged():
+    """A step of false data on one PMU's angle is flagged at the step and where it ends."""
+    g = FrameGuard(FrameGuardConfig(max_angle_jump_rad=0.3))
+    verdicts = []
+    for k in range(120):
+        t = k / 60
+        bias = 0.8 if 40 <= k < 80 else 0.0
+        angle = -0.2 + 0.05 * math.sin(2 * math.pi * 0.6 * t) + bias
+        verdicts.append(g.check(frame(k, t, voltage_angle=angle), now_s=t))
+    flagged = [k for k, v in enumerate(verdicts) if not v]
+    assert flagged == [40, 80]
+    assert all(verdicts[k].reason is Reason.ANGLE_JUMP for k in flagged)
+    assert g.log.total("frames", Reason.ANGLE_JUMP) == 2
+
+
+def test_angle_wraps_around_pi():
+    g = FrameGuard(FrameGuardConfig(max_angle_jump_rad=0.3))
+    assert g.check(frame(0, 0.0, voltage_angle=math.pi - 0.05), now_s=0.0)
+    assert g.check(frame(1, 0.02, voltage_angle=-math.pi + 0.05), now_s=0.02)
+
+
+def test_frame_flood_rate_limited():
+    g = FrameGuard(FrameGuardConfig(max_per_s=120))
+    verdicts = [g.check(frame(k, 1.0 + k * 1e-4), now_s=1.0 + k * 1e-4) for k in range(1000)]
+    assert sum(bool(v) for v in verdicts) == 120
+    assert g.log.total(reason=Reason.RATE_LIMITED) == 880
+
+
+def test_core_frames_checked_too():
+    g = FrameGuard(FrameGuardConfig(allowed_pmus=(7,)))
+
+    def core(seq: int, t: float, v: complex) -> CoreFrame:
+        z = np.array([0.5 + 0.1j])
+        return CoreFrame("7", 16, t, v, 60.0, 0.0, ("16_17",), z, z.real, z.imag, seq)
+
+    assert g.check(core(0, 0.0, 1.0 + 0.0j), now_s=0.0)
+    assert g.check(core(1, 0.02, 1.0j), now_s=0.02).reason is Reason.ANGLE_JUMP
+    assert g.check(core(2, 0.04, complex(math.nan, 0)), now_s=0.04).reason is Reason.NOT_FINITE
+    assert g.check(CoreFrame("8", 1, 0.0, 1.0, 60.0, 0.0, (), np.array([]), np.array([]),
+                             np.array([]), 0), now_s=0.0).reason is Reason.UNKNOWN_PMU  # fmt: skip
+
+
+def test_shared_log_across_guards():
+    log = RejectionLog()
+    cg, fg = CommandGuard(log=log), FrameGuard(log=log)
+    cg.check(cmd(1, 0.0, values=(1.0,)), now_s=0.0)
+    fg.check(frame(0, 0.0, frequency=70.0), now_s=0.0)
+    assert log.as_dict() == {
+        "commands": {"out_of_bounds": 1},
+        "frames": {"frequency_range": 1},
+    }
+
+
+def test_frame_config_from_dict():
+    cfg = FrameGuardConfig.from_dict({"allowed_pmus": [3, 4], "max_angle_jump_rad": 0.2})
+    assert cfg.allowed_pmus == (3, 4)
+    with pytest.raises(ValueError, match=r"field 'allowed_pmus' must hold int values, got '3'"):
+        FrameGuardConfig.from_dict({"allowed_pmus": ["3"]})
+    with pytest.raises(ValueError, match=r"'frequency_min_hz' must be below 'frequency_max_hz'"):
+        FrameGuardConfig.from_dict({"frequency_min_hz": 61, "frequency_max_hz": 59})
+    with pytest.raises(ValueError, match=r"field 'require_increasing_seq' must be true or false"):
+        FrameGuardConfig.from_dict({"require_increasing_seq": 1})
+    with pytest.raises(ValueError, match=r"defence.frames: expected a table"):
+        FrameGuardConfig.from_dict([1])
