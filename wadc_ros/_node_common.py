@@ -88,6 +88,12 @@ def parse_parameters(
         On an undeclared parameter or a value of the wrong type.
     """
     args = list(sys.argv[1:] if argv is None else argv)
+    if "-h" in args or "--help" in args:
+        print(f"usage: {node_name} [--ros-args] [-p NAME:=VALUE ...] [--params-file FILE]")
+        print("parameters (defaults):")
+        for name, value in defaults.items():
+            print(f"  {name} := {value!r}")
+        raise SystemExit(0)
     params = dict(defaults)
     overrides: dict[str, Any] = {}
     i = 0
@@ -120,6 +126,8 @@ def parse_parameters(
                 f"{node_name}: parameter {name!r} must be {want.__name__}, got {value!r}"
             )
         params[name] = value
+    if "scenario" in params and not params["scenario"]:
+        raise SystemExit(f"{node_name}: parameter 'scenario' is required (-p scenario:=FILE.toml)")
     return params
 
 
@@ -177,3 +185,11 @@ def write_result(path: str, data: dict[str, Any]) -> None:
 def log(node: str, text: str) -> None:
     """Print one log line on stderr (the orchestrator keeps it in the node's log file)."""
     print(f"[{node}] {text}", file=sys.stderr, flush=True)
+
+
+def or_exit(node_name: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
+    """Call a loader; bad input ends the node with the loader's message and exit status 1."""
+    try:
+        return fn(*args, **kwargs)
+    except (ValueError, OSError) as exc:
+        raise SystemExit(f"{node_name}: error: {exc}") from None

@@ -19,6 +19,7 @@ from ._node_common import (
     TOPICS,
     StopFlag,
     log,
+    or_exit,
     parse_parameters,
     wait_matched,
     write_result,
@@ -44,13 +45,13 @@ PARAMETERS = {
 def main(argv: list[str] | None = None) -> int:
     """Run the node until SIGTERM; return the exit status."""
     p = parse_parameters(NODE, PARAMETERS, argv)
-    sc = load_scenario(p["scenario"])
+    sc = or_exit(NODE, load_scenario, p["scenario"])
     lockstep = (p["clock"] or sc.clock) == "lockstep"
     cfile = controller_path(sc, p["controller_file"])
     if cfile is None:
         log(NODE, "no controller file (open loop): nothing to do")
         return 2
-    core = WadcCore(sc, load_controller_file(cfile, expected_case=sc.case))
+    core = WadcCore(sc, or_exit(NODE, load_controller_file, cfile, expected_case=sc.case))
     if core.unmeasured:
         log(NODE, f"controller inputs not measured by any PMU: {core.unmeasured}")
     stop = StopFlag()

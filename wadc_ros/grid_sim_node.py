@@ -19,6 +19,7 @@ from ._node_common import (
     TOPICS,
     StopFlag,
     log,
+    or_exit,
     parse_parameters,
     wait_matched,
     write_result,
@@ -42,10 +43,10 @@ PARAMETERS = {
 def main(argv: list[str] | None = None) -> int:
     """Run the node until the scenario ends or SIGTERM; return the exit status."""
     p = parse_parameters(NODE, PARAMETERS, argv)
-    sc = load_scenario(p["scenario"])
+    sc = or_exit(NODE, load_scenario, p["scenario"])
     clock = p["clock"] or sc.clock
     cfile = controller_path(sc, p["controller_file"])
-    model = load_controller_file(cfile, expected_case=sc.case) if cfile else None
+    model = or_exit(NODE, load_controller_file, cfile, expected_case=sc.case) if cfile else None
     core = GridSimCore(
         sc,
         allowed_generators=model.generators if model else None,

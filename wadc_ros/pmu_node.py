@@ -16,6 +16,7 @@ from ._node_common import (
     TOPICS,
     StopFlag,
     log,
+    or_exit,
     parse_parameters,
     pmu_topic,
     wait_matched,
@@ -41,7 +42,7 @@ PARAMETERS = {
 def main(argv: list[str] | None = None) -> int:
     """Run the node until SIGTERM; return the exit status."""
     p = parse_parameters(NODE, PARAMETERS, argv)
-    sc = load_scenario(p["scenario"])
+    sc = or_exit(NODE, load_scenario, p["scenario"])
     lockstep = (p["clock"] or sc.clock) == "lockstep"
     core = PmuPdcCore(sc)
     stop = StopFlag()
