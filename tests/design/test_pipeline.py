@@ -143,3 +143,63 @@ def test_shift_dispatch_keeps_total():
     assert abs(net.pg.sum() - case.network.pg.sum()) < 1e-9
     ina = [case.network.gen_names.index(g) for g in ("G4", "G5", "G6", "G7")]
     assert abs(net.pg[ina].sum() - case.network.pg[ina].sum() - 150.0) < 1e-9
+
+
+SMALL_DESIGN = {
+    "name": "S1",
+    "case": "ieee39",
+    "description": "small end-to-end test design",
+    "operating_point": {"machine_model": "classical", "no_controls": True, "machine_damping": 8.0},
+    "signals": {"actuator": "tm", "n_generators": 2, "n_measurements": 2,
+                "regulated": ["dw_coi_1_2"]},
+    "reduction": {"plant_order": 10, "controller_order": 10},
+    "weights": {"w1": {"gain": 1.0, "pole": 2.0}, "w2": {"gain": 1.0},
+                "w3": {"gain": 1.0, "zero": 1.0, "pole": 5.0}},
+    "specifications": {"zeta_min": 0.05, "alpha": 0.02, "beta": 8.0},
+}  # fmt: skip
+
+
+@pytest.mark.slow
+def test_run_design_small_case_end_to_end(tmp_path):
+    """The whole pipeline on the 20-state classical 39-bus model (mechanical-torque actuators)."""
+    from wadc_ros._controller import load_controller_file
+
+    spec = design_from_dict(SMALL_DESIGN)
+    cpath = tmp_path / "S1.json"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = run_design(spec, tmp_path / "out", controller_path=str(cpath), quiet=True)
+    rep = res.report
+    # products
+    for f in ("table2.txt", "table2.json", "design.json", "modes.txt", "controller_freqresp.png",
+              "impulse_w_G5.png", "impulse_w_G5.json"):  # fmt: skip
+        assert (tmp_path / "out" / f).exists(), f
+    # reduction: error below the a-priori bound
+    red = rep["reduction"]
+    assert red["error_max_sigma"] <= red["error_bound"]
+    # design loop: poles in the region, independent norms not above the LMI bounds
+    gp, syn = res.plant, res.synthesis
+    cl = closed_loop(gp.sys, syn.controller, gp.n_y, gp.n_u)
+    regions = [cone(0.05), half_plane(0.02), left_bound(8.0)]
+    assert np.all(region_contains(regions, np.linalg.eigvals(np.asarray(cl.A))))
+    hinf = hinf_norm(cl[: gp.n_zinf, :])[0]
+    c2 = cl[gp.n_zinf :, :]
+    h2 = h2_norm(control.ss(c2.A, c2.B, c2.C, 0 * np.asarray(c2.D)))
+    assert hinf <= syn.gamma * (1 + 1e-6)
+    assert h2 <= syn.nu * (1 + 1e-6)
+    # full-order model: stable (angle reference excluded) and every interarea mode better damped
+    full = rep["verification"]["full_model"]
+    assert full["stable_except_angle_reference"]
+    for m in full["interarea"]:
+        assert m["closed"]["damping"] > m["open"]["damping"] + 0.02
+    # controller file: both readers, operating points from lin.y0
+    back = read_controller(cpath)
+    np.testing.assert_array_equal(back.A, np.asarray(res.controller.A))
+    assert [i.signal for i in back.inputs] == res.measurements
+    for i in back.inputs:
+        assert i.operating_point == pytest.approx(res.lin.y0[res.lin.output_index(i.signal)])
+    ros = load_controller_file(cpath, expected_case="ieee39")
+    np.testing.assert_array_equal(ros.B, np.asarray(res.controller.B))
+    assert [o.generator for o in ros.outputs] == res.generators
+    assert all(o.min == -0.1 and o.max == 0.1 for o in ros.outputs)
+    assert ros.metadata["norms"]["gamma_lmi"] == pytest.approx(syn.gamma)

@@ -284,7 +284,13 @@ def format_table2(table, kinds: Sequence[str], top: int = 3) -> str:
 # ---------------------------------------------------------------------------------- the design
 @dataclass
 class DesignResult:
-    """Everything a design run produced (also written to the output directory as JSON)."""
+    """Everything a design run produced (also written to the output directory as JSON).
+
+    ``plant`` is the :class:`GeneralizedPlant` (measurements and regulated outputs normalised by
+    ``report["reduction"]["output_scale"]``) and ``synthesis`` the :class:`SynthesisResult`,
+    whose controller acts on the normalised measurements; ``controller_full`` and
+    ``controller`` (reduced) act on the physical ones.
+    """
 
     spec: DesignSpec
     generators: list[str]
@@ -297,6 +303,8 @@ class DesignResult:
     lin: Any = None
     model: Any = None
     modal: Any = None
+    plant: Any = None
+    synthesis: Any = None
 
 
 def _log(msg: str, quiet: bool) -> None:
@@ -808,8 +816,9 @@ def run_design(
     write_controller(cpath, cspec)
     _log(f"[{spec.name}] wrote {cpath} and reports in {out}", quiet)
     return DesignResult(
-        spec, gens, list(meas), list(regulated), K, Kfull, report, cpath, lin, model, modal
-    )
+        spec, gens, list(meas), list(regulated), K, Kfull, report, cpath, lin, model, modal,
+        gp, res,
+    )  # fmt: skip
 
 
 def _json_default(x):
