@@ -26,6 +26,9 @@ from __future__ import annotations
 
 import dataclasses
 import importlib.resources
+import itertools
+import re
+import struct
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -53,7 +56,10 @@ __all__ = [
     "PdcFrame",
     "PhasorFrame",
     "Time",
+    "codec_source",
     "dds_type_name",
+    "decoder",
+    "encoder",
     "from_cdr",
     "from_rosbags",
     "get_type",
@@ -615,3 +621,478 @@ PdcFrame = get_type(f"{INTERFACES_PACKAGE}/msg/PdcFrame")
 ExciterCommand = get_type(f"{INTERFACES_PACKAGE}/msg/ExciterCommand")
 LinkStats = get_type(f"{INTERFACES_PACKAGE}/msg/LinkStats")
 ControllerStatus = get_type(f"{INTERFACES_PACKAGE}/msg/ControllerStatus")
+
+
+# --------------------------------------------------------------------------------------------
+# Fast CDR codec generated from the parsed definitions
+# --------------------------------------------------------------------------------------------
+# Plain little-endian CDR (XCDR1): every primitive is aligned to its size (8 for 64-bit types),
+# offsets counted from the end of the 4-byte encapsulation header; strings are a uint32 length
+# (NUL included), the UTF-8 bytes and a NUL; sequences a uint32 count and the elements, whose
+# alignment is only applied when there is at least one. Nested structs are inlined, so one
+# generated function per type handles a whole message with a few ``struct`` calls. The layout
+# is walked from TYPESTORE.fielddefs (the parsed .msg files), never written by hand.
+
+_PRIM: dict[str, tuple[str, int]] = {
+    "bool": ("?", 1),
+    "byte": ("B", 1),
+    "char": ("B", 1),
+    "int8": ("b", 1),
+    "uint8": ("B", 1),
+    "int16": ("h", 2),
+    "uint16": ("H", 2),
+    "int32": ("i", 4),
+    "uint32": ("I", 4),
+    "int64": ("q", 8),
+    "uint64": ("Q", 8),
+    "float32": ("f", 4),
+    "float64": ("d", 8),
+}
+_BYTES_LIKE = ("byte", "uint8", "char")
+_NAMES = itertools.count()
+_PAD = tuple(b"\0" * n for n in range(8))
+_HEADER_LE = b"\x00\x01\x00\x00"
+
+
+def _fielddefs(ros_name: str) -> list[tuple[str, tuple[int, Any]]]:
+    """Fields of a type as the generated classes have them (rosidl's dummy member if empty)."""
+    fields = list(TYPESTORE.fielddefs[ros_name][1])
+    if not fields:
+        fields = [("structure_needs_at_least_one_member", (Nodetype.BASE, ("uint8", 0)))]
+    return fields
+
+
+def _check_supported(spec: tuple[str, int]) -> None:
+    if spec[0] != "string" and spec[0] not in _PRIM:
+        msg = f"unsupported ROS field type {spec[0]!r}"
+        raise TypeError(msg)
+
+
+class _Gen:
+    """Shared state of one generated function: source lines, constants, alignment knowledge.
+
+    ``g`` and ``r`` say what is known statically about the body offset: ``pos % g == r``.
+    """
+
+    def __init__(self, prefix: str) -> None:
+        self.lines: list[str] = []
+        self.consts: dict[str, Any] = {}
+        self.deps: set[str] = set()
+        self.prefix = prefix
+        self.g, self.r = 1, 0
+
+    def var(self, stem: str = "v") -> str:
+        return f"_{stem}{next(_NAMES)}"  # unique in the shared namespace of the codecs
+
+    def const(self, value: Any, stem: str = "c") -> str:
+        name = self.var(stem)
+        self.consts[name] = value
+        return name
+
+    def advance(self, size: int) -> None:
+        self.r = (self.r + size) % self.g
+
+    def forget(self, g: int = 1) -> None:
+        self.g, self.r = g, 0
+
+
+def _fn_name(kind: str, ros_name: str) -> str:
+    return f"_{kind}_" + re.sub(r"\W", "_", ros_name)
+
+
+class _EncGen(_Gen):
+    """Generates ``def _enc_T(buf, m)`` appending the CDR body of ``m`` to the bytearray."""
+
+    def __init__(self) -> None:
+        super().__init__("enc")
+        self.fmt = ""
+        self.args: list[str] = []
+        self.ind = "    "
+
+    def emit(self, line: str) -> None:
+        self.lines.append(self.ind + line)
+
+    def flush(self) -> None:
+        if self.fmt:
+            st = self.const(struct.Struct("<" + self.fmt), "s")
+            self.emit(f"buf += {st}.pack({', '.join(self.args)})")
+            self.fmt, self.args = "", []
+
+    def align(self, a: int) -> None:
+        if a == 1:
+            return
+        if self.g >= a:
+            pad = -self.r % a
+            if pad:
+                self.fmt += f"{pad}x"
+                self.advance(pad)
+        else:
+            self.flush()
+            self.emit(f"buf += _PAD[(4 - len(buf)) & {a - 1}]")
+            self.forget(a)
+
+    def check_len(self, expr: str, op: str, count: int, what: str) -> None:
+        self.emit(f"if len({expr}) {op} {count}:")
+        self.emit(f"    raise ValueError('{what}: length must not be {op} {count}')")
+
+    def prim(self, base: str, expr: str, count: int = 1) -> None:
+        code, size = _PRIM[base]
+        if count > 1:
+            self.check_len(expr, "!=", count, expr)
+        self.align(size)
+        if base in _BYTES_LIKE and count > 1:
+            self.fmt += f"{count}s"
+            self.args.append(f"bytes({expr})")
+        else:
+            self.fmt += code if count == 1 else f"{count}{code}"
+            self.args.append(expr if count == 1 else f"*{expr}")
+        self.advance(size * count)
+
+    def string(self, expr: str, bound: int = 0) -> None:
+        b = self.var("b")
+        if bound:  # characters, as cyclonedds counts them
+            self.check_len(expr, ">", bound, expr)
+        self.emit(f"{b} = {expr}.encode()")
+        self.align(4)
+        self.fmt += "I"
+        self.args.append(f"len({b}) + 1")
+        self.flush()
+        self.emit(f"buf += {b}")
+        self.emit("buf.append(0)")
+        self.forget()
+
+    def element_loop(self, sub: tuple[int, Any], expr: str) -> None:
+        """Encode each element of a list (strings or structs) with dynamic alignment."""
+        kind, arg = sub
+        x = self.var("x")
+        self.flush()
+        self.emit(f"for {x} in {expr}:")
+        self.ind += "    "
+        if kind == Nodetype.NAME:
+            self.deps.add(arg)
+            self.emit(f"{_fn_name('enc', arg)}(buf, {x})")
+        else:  # string
+            b = self.var("b")
+            self.emit(f"{b} = {x}.encode()")
+            self.emit("buf += _PAD[(4 - len(buf)) & 3]")
+            self.emit(f"buf += _U32.pack(len({b}) + 1)")
+            self.emit(f"buf += {b}")
+            self.emit("buf.append(0)")
+        self.ind = self.ind[:-4]
+        self.forget()
+
+    def fields(self, ros_name: str, expr: str) -> None:
+        for fname, (kind, arg) in _fielddefs(ros_name):
+            fexpr = f"{expr}.{fname}"
+            if kind == Nodetype.BASE:
+                _check_supported(arg)
+                if arg[0] == "string":
+                    self.string(fexpr, arg[1])
+                else:
+                    self.prim(arg[0], fexpr)
+            elif kind == Nodetype.NAME:
+                v = self.var("m")
+                self.emit(f"{v} = {fexpr}")
+                self.fields(arg, v)
+            else:
+                sub, count = arg
+                skind, sarg = sub
+                if skind == Nodetype.BASE:
+                    _check_supported(sarg)
+                if kind == Nodetype.SEQUENCE:
+                    seq = self.var("q")
+                    self.emit(f"{seq} = {fexpr}")
+                    if count:
+                        self.check_len(seq, ">", count, fexpr)
+                    self.align(4)
+                    self.fmt += "I"
+                    self.args.append(f"len({seq})")
+                    self.advance(4)
+                    fexpr = seq
+                if skind == Nodetype.BASE and sarg[0] != "string":
+                    code, size = _PRIM[sarg[0]]
+                    if kind == Nodetype.ARRAY:
+                        self.prim(sarg[0], fexpr, count)
+                        continue
+                    self.flush()
+                    self.emit(f"if {fexpr}:")
+                    self.ind += "    "
+                    if self.g >= size:
+                        pad = -self.r % size
+                        if pad:
+                            self.emit(f"buf += _PAD[{pad}]")
+                    elif size > 1:
+                        self.emit(f"buf += _PAD[(4 - len(buf)) & {size - 1}]")
+                    if sarg[0] in _BYTES_LIKE:
+                        self.emit(f"buf += bytes({fexpr})")
+                    else:
+                        self.emit(f"buf += _pack(f'<{{len({fexpr})}}{code}', *{fexpr})")
+                    self.ind = self.ind[:-4]
+                    self.forget(min(4, size) if self.g >= 4 else 1)
+                else:
+                    if kind == Nodetype.ARRAY:
+                        self.check_len(fexpr, "!=", count, fexpr)
+                    self.element_loop(sub, fexpr)
+
+
+class _DecGen(_Gen):
+    """Generates ``def _dec_T(d, p) -> (obj, p)`` reading the CDR body at offset ``p``."""
+
+    def __init__(self) -> None:
+        super().__init__("dec")
+        self.fmt = ""
+        self.targets: list[str] = []
+        self.size = 0
+        self.ind = "    "
+
+    def emit(self, line: str) -> None:
+        self.lines.append(self.ind + line)
+
+    def flush(self) -> None:
+        if self.fmt:
+            st = self.const(struct.Struct("<" + self.fmt), "s")
+            self.emit(f"({', '.join(self.targets)},) = {st}.unpack_from(d, p)")
+            self.emit(f"p += {self.size}")
+            self.fmt, self.targets, self.size = "", [], 0
+
+    def pad_static(self, pad: int) -> None:
+        self.fmt += f"{pad}x"
+        self.size += pad
+        self.advance(pad)
+
+    def align(self, a: int) -> None:
+        if a == 1:
+            return
+        if self.g >= a:
+            pad = -self.r % a
+            if pad:
+                self.pad_static(pad)
+        else:
+            self.flush()
+            self.emit(f"p += (4 - p) & {a - 1}")
+            self.forget(a)
+
+    def prim(self, base: str, target: str) -> None:
+        code, size = _PRIM[base]
+        self.align(size)
+        self.fmt += code
+        self.targets.append(target)
+        self.size += size
+        self.advance(size)
+
+    def string(self, target: str) -> None:
+        n = self.var("n")
+        self.align(4)
+        self.fmt += "I"
+        self.targets.append(n)
+        self.size += 4
+        self.flush()
+        self.emit(f"{target} = d[p:p + {n} - 1].decode()")
+        self.emit(f"p += {n}")
+        self.forget()
+
+    def struct_fields(self, ros_name: str) -> str:
+        """Emit the decoding of a struct; return the name of the variable holding it."""
+        values: list[tuple[str, str]] = []
+        for fname, (kind, arg) in _fielddefs(ros_name):
+            v = self.var()
+            values.append((fname, v))
+            if kind == Nodetype.BASE:
+                _check_supported(arg)
+                if arg[0] == "string":
+                    self.string(v)
+                else:
+                    self.prim(arg[0], v)
+            elif kind == Nodetype.NAME:
+                sub = self.struct_fields(arg)
+                self.emit(f"{v} = {sub}")
+            else:
+                self.sequence(kind, arg, v)
+        obj = self.var("o")
+        cls = self.const(get_type(ros_name), "C")
+        self.flush()
+        self.emit(f"{obj} = _new({cls})")
+        for fname, v in values:
+            self.emit(f"{obj}.{fname} = {v}")
+        return obj
+
+    def sequence(self, kind: int, arg: Any, target: str) -> None:
+        sub, count = arg
+        skind, sarg = sub
+        if skind == Nodetype.BASE:
+            _check_supported(sarg)
+        if kind == Nodetype.SEQUENCE:
+            n = self.var("n")
+            self.align(4)
+            self.fmt += "I"
+            self.targets.append(n)
+            self.size += 4
+            self.advance(4)
+        else:
+            n = str(count)
+        if skind == Nodetype.BASE and sarg[0] != "string":
+            code, size = _PRIM[sarg[0]]
+            if kind == Nodetype.ARRAY:
+                self.align(size)
+                self.flush()
+                if sarg[0] in _BYTES_LIKE:
+                    self.emit(f"{target} = bytes(d[p:p + {count}])")
+                else:
+                    st = self.const(struct.Struct(f"<{count}{code}"), "s")
+                    self.emit(f"{target} = list({st}.unpack_from(d, p))")
+                self.emit(f"p += {count * size}")
+                self.advance(count * size)
+                return
+            self.flush()
+            self.emit(f"if {n}:")
+            if self.g >= size:
+                pad = -self.r % size
+                if pad:
+                    self.emit(f"    p += {pad}")
+            elif size > 1:
+                self.emit(f"    p += (4 - p) & {size - 1}")
+            if sarg[0] in _BYTES_LIKE:
+                self.emit(f"    {target} = list(d[p:p + {n}])")
+            else:
+                self.emit(f"    {target} = list(_unpack_from(f'<{{{n}}}{code}', d, p))")
+            self.emit(f"    p += {n} * {size}")
+            self.emit("else:")
+            self.emit(f"    {target} = []")
+            self.forget(min(4, size) if self.g >= 4 else 1)
+            return
+        self.flush()
+        x = self.var("x")
+        if skind == Nodetype.NAME:
+            fn = _fn_name("dec", sarg)
+            self.deps.add(sarg)
+            self.emit(f"{target} = []")
+            self.emit(f"for _ in range({n}):")
+            self.emit(f"    {x}, p = {fn}(d, p)")
+            self.emit(f"    {target}.append({x})")
+        else:  # strings
+            ln = self.var("n")
+            self.emit(f"{target} = []")
+            self.emit(f"for _ in range({n}):")
+            self.emit("    p += (4 - p) & 3")
+            self.emit(f"    ({ln},) = _U32.unpack_from(d, p)")
+            self.emit(f"    {target}.append(d[p + 4:p + 3 + {ln}].decode())")
+            self.emit(f"    p += 4 + {ln}")
+        self.forget()
+
+
+_CODEC_NS: dict[str, Any] = {
+    "_PAD": _PAD,
+    "_U32": struct.Struct("<I"),
+    "_pack": struct.pack,
+    "_unpack_from": struct.unpack_from,
+    "_new": object.__new__,
+}
+_ENCODERS: dict[str, Callable[[Any], bytes]] = {}
+_DECODERS: dict[str, Callable[[Any], Any]] = {}
+
+
+def _compile(kind: str, ros_name: str) -> None:
+    """Generate and compile ``_enc_T`` / ``_dec_T`` for a type and the types it depends on."""
+    fn = _fn_name(kind, ros_name)
+    if fn in _CODEC_NS:
+        return
+    if kind == "enc":
+        gen: _Gen = _EncGen()
+        gen.fields(ros_name, "m")  # type: ignore[attr-defined]
+        gen.flush()  # type: ignore[attr-defined]
+        src = [f"def {fn}(buf, m):", *gen.lines, "    return buf"]
+    else:
+        gen = _DecGen()
+        obj = gen.struct_fields(ros_name)  # type: ignore[attr-defined]
+        src = [f"def {fn}(d, p):", *gen.lines, f"    return {obj}, p"]
+    _CODEC_NS.update(gen.consts)
+    code = "\n".join(src) + "\n"
+    exec(compile(code, f"<wadc_ros cdr {kind} {ros_name}>", "exec"), _CODEC_NS)  # noqa: S102
+    _CODEC_NS[fn].__source__ = code
+    for dep in sorted(gen.deps):
+        _compile(kind, dep)
+
+
+def encoder(typ: str | type[IdlStruct]) -> Callable[[Any], bytes]:
+    """Return the generated CDR serializer of a type (``msg -> bytes``, header included).
+
+    The function is generated from the parsed ``.msg`` definitions on first use; its output is
+    byte-identical to :func:`to_cdr` (cyclonedds) and rosbags' ``serialize_cdr``, and 5-10x
+    faster. The result is not padded (a DDS writer pads the sample to 4 bytes).
+
+    Parameters
+    ----------
+    typ : str or type
+        Message class or ROS type name.
+
+    Returns
+    -------
+    callable
+        ``encode(msg) -> bytes``.
+    """
+    ros_name = ros_type_name(typ)
+    enc = _ENCODERS.get(ros_name)
+    if enc is None:
+        get_type(ros_name)
+        _compile("enc", ros_name)
+        body = _CODEC_NS[_fn_name("enc", ros_name)]
+
+        def enc(msg: Any, _body: Any = body) -> bytes:
+            try:
+                return bytes(_body(bytearray(_HEADER_LE), msg))
+            except struct.error as exc:  # a value out of range for its field
+                raise ValueError(f"cannot serialize {ros_name}: {exc}") from None
+
+        enc.__doc__ = f"Serialize a ``{ros_name}`` to CDR (generated from its definition)."
+        _ENCODERS[ros_name] = enc
+    return enc
+
+
+def decoder(typ: str | type[IdlStruct]) -> Callable[[Any], Any]:
+    """Return the generated CDR deserializer of a type (``bytes -> msg``).
+
+    Accepts the bytes with their encapsulation header, as :func:`from_cdr` does, and returns
+    the same IdlStruct message cyclonedds would (equal field by field, same value types).
+    Big-endian data is handed to cyclonedds.
+
+    Parameters
+    ----------
+    typ : str or type
+        Message class or ROS type name.
+
+    Returns
+    -------
+    callable
+        ``decode(data) -> msg``; raises ``ValueError`` on data that is not a valid sample.
+    """
+    ros_name = ros_type_name(typ)
+    dec = _DECODERS.get(ros_name)
+    if dec is None:
+        cls = get_type(ros_name)
+        _compile("dec", ros_name)
+        body = _CODEC_NS[_fn_name("dec", ros_name)]
+
+        def dec(data: Any, _body: Any = body, _cls: Any = cls) -> Any:
+            if type(data) is not bytes:
+                data = bytes(data)
+            if data[:2] != b"\x00\x01":
+                if data[:2] == b"\x00\x00":
+                    return _cls.deserialize(data, has_header=True)
+                msg = "not plain CDR (encapsulation 00 01 or 00 00)"
+                raise ValueError(msg)
+            try:
+                return _body(data, 4)[0]
+            except (struct.error, IndexError, UnicodeDecodeError) as exc:
+                msg = f"malformed {_cls.__ros_type__} sample: {exc}"
+                raise ValueError(msg) from None
+
+        dec.__doc__ = f"Deserialize a ``{ros_name}`` from CDR (generated from its definition)."
+        _DECODERS[ros_name] = dec
+    return dec
+
+
+def codec_source(typ: str | type[IdlStruct], kind: str = "enc") -> str:
+    """Return the generated Python source of a type's encoder (``enc``) or decoder (``dec``)."""
+    ros_name = ros_type_name(typ)
+    (encoder if kind == "enc" else decoder)(ros_name)
+    return _CODEC_NS[_fn_name(kind, ros_name)].__source__

@@ -177,6 +177,10 @@ def test_cdr_matches_rosbags_and_mcap_ros2(type_name):
     schema = M.msgdef_text(type_name)
     enc = serialize_dynamic(type_name, schema)[type_name]
     assert bytes(enc(msg)) == data
+    # the generated codec (what the transport uses) gives the same bytes and message
+    assert M.encoder(type_name)(msg) == data
+    assert M.decoder(type_name)(data) == msg
+    assert M.decoder(type_name)(ref) == M.from_cdr(type_name, ref)
     # round trips
     assert M.from_cdr(type_name, data) == msg
     assert M.from_cdr(type(msg), data + b"\0" * (-len(data) % 4)) == msg
@@ -241,6 +245,16 @@ def test_serialization_cost():
     for _ in range(n):
         M.from_cdr(M.PhasorFrame, data)
     t2 = time.perf_counter()
+    enc, dec = M.encoder(M.PhasorFrame), M.decoder(M.PhasorFrame)
+    for _ in range(n):
+        enc(frame)
+    t3 = time.perf_counter()
+    for _ in range(n):
+        dec(data)
+    t4 = time.perf_counter()
     ser_us, de_us = (t1 - t0) / n * 1e6, (t2 - t1) / n * 1e6
+    gser_us, gde_us = (t3 - t2) / n * 1e6, (t4 - t3) / n * 1e6
     print(f"PhasorFrame (10 lines, {len(data)} B): serialize {ser_us:.1f} us, {de_us:.1f} us back")
+    print(f"generated codec: serialize {gser_us:.1f} us, {gde_us:.1f} us back")
     assert ser_us < 5000 and de_us < 5000  # generous: a loaded CI machine
+    assert gser_us < 5000 and gde_us < 5000
