@@ -39,7 +39,7 @@ from ._pmu_pdc_node import PmuPdcCore
 from ._recorder import McapRecorder, read_recording
 from ._replay import replay
 from ._scenario import Scenario, ScenarioError, load_scenario, scenario_from_dict
-from ._summary import matrix_pencil, oscillation_metrics
+from ._summary import oscillation_metrics
 from ._transport import (
     CLOCK,
     DISCOVERY_INFO,
@@ -94,7 +94,6 @@ __all__ = [
     "from_cdr",
     "load_controller_file",
     "load_scenario",
-    "matrix_pencil",
     "msgs",
     "oscillation_metrics",
     "read_recording",

@@ -1,7 +1,7 @@
 """Run summaries: damping and settling time of the interarea oscillation, counters, latencies.
 
-:func:`matrix_pencil` fits damped sinusoids to a uniformly sampled signal (Hua & Sarkar's matrix
-pencil method); :func:`oscillation_metrics` picks the dominant mode in the interarea band
+:func:`oscillation_metrics` fits damped sinusoids with the matrix pencil method
+(:func:`wadc.grid.dominant_mode`) and picks the dominant mode in the interarea band
 (0.1-1.0 Hz by default) of a post-disturbance signal such as ``P_16_17``; :func:`summarize`
 combines the node results of a run into one dictionary and :func:`format_summary` prints it.
 """
@@ -10,70 +10,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-__all__ = ["Mode", "format_summary", "matrix_pencil", "oscillation_metrics", "summarize"]
+from wadc.grid import dominant_mode, settling_time
 
-
-@dataclass(frozen=True)
-class Mode:
-    """A fitted damped sinusoid: frequency (Hz), damping ratio (1), amplitude (signal unit)."""
-
-    freq_hz: float
-    damping: float
-    amplitude: float
-    sigma: float  #: real part of the continuous eigenvalue (1/s)
-
-
-def matrix_pencil(
-    y: Sequence[float], dt: float, order: int | None = None, tol: float = 1e-3
-) -> list[Mode]:
-    """Fit ``y(k dt) = sum_i R_i z_i**k`` by the matrix pencil method.
-
-    Parameters
-    ----------
-    y : sequence of float
-        Uniformly sampled signal (any unit); remove the operating point first.
-    dt : float
-        Sample interval (s).
-    order : int, optional
-        Model order; default: singular values above ``tol`` times the largest.
-    tol : float
-        Relative singular-value threshold.
-
-    Returns
-    -------
-    list of Mode
-        Oscillatory modes (positive frequency) and real modes, largest amplitude first.
-    """
-    y = np.asarray(y, dtype=float)
-    n = len(y)
-    if n < 8:
-        return []
-    L = n // 3
-    Y = np.lib.stride_tricks.sliding_window_view(y, L + 1)
-    _u, s, vh = np.linalg.svd(Y, full_matrices=False)
-    m = order if order is not None else int(np.sum(s > tol * s[0]))
-    m = max(1, min(m, L))
-    V = vh[:m].conj().T
-    V1, V2 = V[:-1], V[1:]
-    z = np.linalg.eigvals(np.linalg.pinv(V1) @ V2)
-    z = z[np.abs(z) > 1e-12]
-    Z = np.vander(z, n, increasing=True).T
-    R, *_ = np.linalg.lstsq(Z, y.astype(complex), rcond=None)
-    modes = []
-    for zi, ri in zip(z, R, strict=True):
-        lam = np.log(zi) / dt
-        if lam.imag < -1e-9:
-            continue
-        amp = abs(ri) * (2.0 if lam.imag > 1e-9 else 1.0)
-        w = abs(lam)
-        modes.append(Mode(lam.imag / (2 * math.pi), -lam.real / w if w else 0.0, amp, lam.real))
-    modes.sort(key=lambda md: -md.amplitude)
-    return modes
+__all__ = ["format_summary", "oscillation_metrics", "summarize"]
 
 
 def oscillation_metrics(
@@ -112,27 +55,11 @@ def oscillation_metrics(
     dt = float(np.median(np.diff(t)))
     # decimate to about 10 samples per second: the pencil stays well conditioned
     step = max(1, int(round(0.1 / dt)))
-    ys = y[::step]
-    dev = ys - ys.mean()
-    modes = [
-        md
-        for md in matrix_pencil(dev, dt * step, order=None)
-        if band_hz[0] <= md.freq_hz <= band_hz[1]
-    ]
-    if modes:
-        md = max(modes, key=lambda x: x.amplitude)
+    md = dominant_mode(t[::step], y[::step], band_hz=band_hz)
+    if md is not None:
         out = {"freq_hz": md.freq_hz, "damping": md.damping, "amplitude": md.amplitude}
-    tail = y[t >= t[-1] - 1.0]
-    final = float(tail.mean())
-    d = np.abs(y - final)
-    band = settle_band * float(d.max()) if d.max() > 0 else 0.0
-    outside = np.nonzero(d > band)[0]
-    settle = None
-    if len(outside) and outside[-1] < len(t) - int(1.0 / dt):
-        settle = float(t[outside[-1]] - t_start)
-    elif not len(outside):
-        settle = 0.0
-    out["settling_time_s"] = settle
+    settle = settling_time(t, y, band=settle_band, t0=t_start)
+    out["settling_time_s"] = None if math.isinf(settle) else settle
     out["rms"] = float(np.sqrt(np.mean((y - y.mean()) ** 2)))
     return out
 
