@@ -18,6 +18,8 @@ COMMAND_MODULES = (
     "wadc.design._cli",
     "wadc_ros._cli",
     "wadc_ros._cli_security",
+    "wadc.study._cli",
+    "wadc.study._cli_comm",
     "wadc._cli_demo",
 )
 
