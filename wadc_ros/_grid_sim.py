@@ -118,6 +118,7 @@ class GridSimCore:
         self.trace_t: list[float] = []
         self.trace_p: list[list[float]] = []
         self.trace_mod: list[list[float]] = []
+        self.trace_w: list[list[float]] = []  # rotor speeds (pu), for reports
         self._record()
 
     # ------------------------------------------------------------------ measurements
@@ -165,6 +166,7 @@ class GridSimCore:
             [float(s_from[r].real) if r is not None else math.nan for r in self._monitor_rows]
         )
         self.trace_mod.append(snap.modulation.tolist())
+        self.trace_w.append(snap.omega.tolist())
 
     @property
     def t(self) -> float:
@@ -332,6 +334,7 @@ class GridSimCore:
             "p": self.trace_p,
             "generators": list(self.gens),
             "modulation": self.trace_mod,
+            "w": self.trace_w,
             "limit": self.limit,
             "commands_received": self.received,
             "commands_applied": self.applied,
