@@ -19,6 +19,11 @@ from wadc.grid._matpower import read_matpower
 from wadc.grid._modal import ModalAnalysis, Mode, coherent_groups, eig, modal_analysis
 from wadc.grid._model import DynamicModel, NetworkState, build_model
 from wadc.grid._network import Network, make_ybus, network_from_matpower
+from wadc.grid._operating_point import (
+    OPERATING_POINT_KEYS,
+    apply_operating_point,
+    shift_dispatch,
+)
 from wadc.grid._powerflow import (
     NetworkIslanded,
     PowerFlowDiverged,
@@ -37,6 +42,9 @@ from wadc.grid._simulate import (
 )
 
 __all__ = [
+    "OPERATING_POINT_KEYS",
+    "apply_operating_point",
+    "shift_dispatch",
     "BusFault",
     "Case",
     "CaseError",
