@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from wadc.grid import DynamicModel, Simulation, load_case
+from wadc.grid import DynamicModel, Simulation, apply_operating_point, load_case
 from wadc.grid._network import branch_admittances
 
 from . import _msgs as M
@@ -84,7 +84,14 @@ class GridSimCore:
         model: DynamicModel | None = None,
     ) -> None:
         self.scenario = scenario
-        self.model = model if model is not None else DynamicModel(load_case(scenario.case))
+        if model is None:
+            case = apply_operating_point(
+                load_case(scenario.case),
+                scenario.operating_point,
+                where=f"{scenario.source}: [operating_point]",
+            )
+            model = DynamicModel(case)
+        self.model = model
         self.sim = Simulation(
             self.model,
             scenario.events,

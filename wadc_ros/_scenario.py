@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from wadc.grid import Event, event_from_dict
+from wadc.grid import OPERATING_POINT_KEYS, Event, event_from_dict
 
 from ._channel import LinkConfig
 from ._pmu import PmuConfig
@@ -131,6 +131,9 @@ class Scenario:
         The three links of :data:`LINK_NAMES`.
     controller : ControllerSpec
     grid : GridSpec
+    operating_point : dict
+        Pre-disturbance variant of the case (:func:`wadc.grid.apply_operating_point` keys:
+        ``outages``, ``transfer_mw``, ``transfer_area``, ``load_scale``, ...).
     source : str
         File name (or ``"<dict>"``) used in messages.
     text : str
@@ -149,6 +152,7 @@ class Scenario:
     links: dict[str, LinkConfig]
     controller: ControllerSpec
     grid: GridSpec
+    operating_point: dict[str, Any] = field(default_factory=dict)
     source: str = "<dict>"
     text: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
@@ -286,7 +290,16 @@ def scenario_from_dict(
     src = source
     if not isinstance(d, Mapping):
         raise _err(src, "<top level>", d, "must be a table")
-    _keys(src, "", d, {"scenario", "events", "pmus", "pdc", "links", "controller", "grid"})
+    _keys(
+        src,
+        "",
+        d,
+        {"scenario", "operating_point", "events", "pmus", "pdc", "links", "controller", "grid"},
+    )
+    op = d.get("operating_point", {})
+    if not isinstance(op, Mapping):
+        raise _err(src, "operating_point", op, "must be a table")
+    _keys(src, "operating_point.", op, set(OPERATING_POINT_KEYS))
     sc = _table(src, d, "scenario")
     _keys(src, "scenario.", sc, {"name", "case", "t_end_s", "dt_s", "seed", "clock"})
     name = sc.get("name", Path(src).stem if src != "<dict>" else "scenario")
@@ -398,6 +411,7 @@ def scenario_from_dict(
         links=links,
         controller=ctrl,
         grid=grid,
+        operating_point=dict(op),
         source=src,
         raw=dict(d),
     )

@@ -85,3 +85,22 @@ def test_bad_scenario_header(tmp_path):
         load_scenario(f)
     with pytest.raises(ScenarioError, match="cannot be read"):
         load_scenario(tmp_path / "missing.toml")
+
+
+def test_operating_point_table_reaches_the_grid(tmp_path):
+    """``[operating_point]`` (outages, transfers) shapes the pre-disturbance model."""
+    from pathlib import Path
+
+    from wadc_ros._grid_sim import GridSimCore
+    from wadc_ros._scenario import ScenarioError, load_scenario
+
+    src = Path(__file__).parents[2] / "scenarios" / "bus16_fault_outage_21_22.toml"
+    sc = load_scenario(src)
+    assert sc.operating_point == {"outages": ["21_22"]}
+    core = GridSimCore(sc)
+    net = core.model.pf.net
+    assert not net.in_service[net.branch_index(21, 22)]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(src.read_text().replace('outages = ["21_22"]', 'outage_list = ["21_22"]'))
+    with pytest.raises(ScenarioError, match="operating_point.outage_list"):
+        load_scenario(bad)
