@@ -151,8 +151,12 @@ class GridSimCore:
                     )
                 rows.append((index[rev], False))
             self._meas.append((spec, self._bus_row[spec.bus], rows))
+        extra = set(self.scenario.grid.monitor)
+        unknown = sorted(extra - set(index))
+        if unknown:
+            raise ValueError(f"{self.scenario.source}: field grid.monitor: no branch {unknown}")
         self.monitor = sorted(
-            {ln for s in self.scenario.pmus for ln in s.lines} | ({"16_17"} & set(index))
+            {ln for s in self.scenario.pmus for ln in s.lines} | ({"16_17"} & set(index)) | extra
         )
         self._monitor_rows = [index[n] if n in index else None for n in self.monitor]
 

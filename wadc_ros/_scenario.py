@@ -102,10 +102,13 @@ class ControllerSpec:
 
 @dataclass(frozen=True)
 class GridSpec:
-    """Grid-side settings: ``watchdog_s`` (s) and ``modulation_limit`` (pu)."""
+    """Grid-side settings: ``watchdog_s`` (s), ``modulation_limit`` (pu), and ``monitor``:
+    extra branches (``"15_16"``) whose from-end active power the simulator traces for reports
+    (the PMUs' lines and 16-17 always are)."""
 
     watchdog_s: float = 0.5
     modulation_limit: float = 0.1
+    monitor: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -391,12 +394,16 @@ def scenario_from_dict(
     )
 
     gt = _table(src, d, "grid")
-    _keys(src, "grid.", gt, {"watchdog_s", "modulation_limit"})
+    _keys(src, "grid.", gt, {"watchdog_s", "modulation_limit", "monitor"})
+    monitor = gt.get("monitor", [])
+    if not isinstance(monitor, list) or not all(isinstance(m, str) for m in monitor):
+        raise _err(src, "grid.monitor", monitor, "must be a list of branch names like '15_16'")
     grid = GridSpec(
         watchdog_s=_number(src, "grid.watchdog_s", gt.get("watchdog_s", 0.5), lo=0.0, lo_open=True),
         modulation_limit=_number(
             src, "grid.modulation_limit", gt.get("modulation_limit", 0.1), lo=0.0
         ),
+        monitor=tuple(monitor),
     )
     return Scenario(
         name=name,

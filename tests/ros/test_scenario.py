@@ -104,3 +104,21 @@ def test_operating_point_table_reaches_the_grid(tmp_path):
     bad.write_text(src.read_text().replace('outages = ["21_22"]', 'outage_list = ["21_22"]'))
     with pytest.raises(ScenarioError, match="operating_point.outage_list"):
         load_scenario(bad)
+
+
+def test_grid_monitor_adds_traced_branches(tmp_path):
+    from pathlib import Path
+
+    from wadc_ros._grid_sim import GridSimCore
+    from wadc_ros._scenario import load_scenario
+
+    src = Path(__file__).parents[2] / "scenarios" / "bus16_fault_outage_21_22.toml"
+    text = src.read_text().replace("[grid]\n", '[grid]\nmonitor = ["15_16"]\n')
+    f = tmp_path / "mon.toml"
+    f.write_text(text)
+    core = GridSimCore(load_scenario(f))
+    assert "15_16" in core.monitor
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('"15_16"', '"15_99"'))
+    with pytest.raises(ValueError, match=r"grid.monitor: no branch \['15_99'\]"):
+        GridSimCore(load_scenario(bad))
