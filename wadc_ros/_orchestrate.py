@@ -119,27 +119,43 @@ def graph_topics(
 
 
 class _Recorder:
-    """Subscribes to every topic of the run and writes the raw samples to MCAP (a thread)."""
+    """Subscribes to every topic of the run and writes the raw samples to MCAP (a thread).
 
-    def __init__(self, node: Participant, topics: list, path: Path, meta: dict, att: dict) -> None:
+    The samples are recorded as the CDR bytes received (never decoded). The thread drains all
+    readers every ``batch_s`` (s) and writes each topic's samples as one batch, so a busy
+    graph costs one wake-up per batch rather than one per message; the readers' history
+    (KEEP_LAST 5000) holds far more than a batch. Log time = time of the drain.
+    """
+
+    def __init__(
+        self,
+        node: Participant,
+        topics: list,
+        path: Path,
+        meta: dict,
+        att: dict,
+        batch_s: float = 0.002,
+    ) -> None:
         self.rec = McapRecorder(path, meta, att)
         self.subs = [node.create_subscription(t, typ, q) for t, typ, q in topics]
+        self.batch_s = batch_s
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
     def _drain(self) -> int:
         n = 0
+        now = time.time_ns()
         for sub in self.subs:
-            for sample in sub.take_raw(1024):
-                self.rec.write_sample(sub, sample)
-                n += 1
+            items = sub.take_raw_data(4096)
+            if items:
+                self.rec.write_batch(sub.topic, sub.type_name, items, now)
+                n += len(items)
         return n
 
     def _run(self) -> None:
-        while not self._stop.is_set():
-            if not self._drain():
-                time.sleep(0.002)
+        while not self._stop.wait(self.batch_s):
+            self._drain()
 
     def close(self) -> None:
         self._stop.set()

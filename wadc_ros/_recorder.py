@@ -297,6 +297,59 @@ class McapRecorder:
             ):
                 self._flush_locked()
 
+    def write_batch(
+        self,
+        topic: str,
+        type_name: str,
+        items: list[tuple[bytes, int]],
+        log_time_ns: int,
+    ) -> None:
+        """Append several serialized messages of one topic, received together.
+
+        One lock acquisition and one channel look-up for the batch: what a recorder that drains
+        its readers every few milliseconds needs (``McapRecorder.write`` per message costs
+        about twice as much).
+
+        Parameters
+        ----------
+        topic : str
+            Fully qualified ROS topic name.
+        type_name : str
+            ROS type name (``pkg/msg/T``).
+        items : list of (bytes, int)
+            ``(cdr bytes, publish time ns)`` in arrival order, as
+            :meth:`~wadc_ros._transport.Subscription.take_raw_data` returns them.
+        log_time_ns : int
+            Reception time of the batch (ns).
+        """
+        if not items:
+            return
+        type_name = _msgs.normalize_type_name(type_name)
+        log_time_ns = int(log_time_ns)
+        with self._lock:
+            if self._closed:
+                msg = "recorder is closed"
+                raise RuntimeError(msg)
+            cid = self._channel_id_locked(topic, type_name)
+            seq = self._sequence[cid]
+            add = self._writer.add_message
+            for data, pub_ns in items:
+                add(
+                    channel_id=cid,
+                    log_time=log_time_ns,
+                    data=data,
+                    publish_time=pub_ns,
+                    sequence=seq,
+                )
+                seq += 1
+            self._sequence[cid] = seq
+            self.message_count += len(items)
+            if (
+                self._flush_interval_s is not None
+                and time.monotonic() - self._last_flush >= self._flush_interval_s
+            ):
+                self._flush_locked()
+
     def write_message(
         self, topic: str, msg: Any, log_time_ns: int, publish_time_ns: int | None = None
     ) -> None:

@@ -93,20 +93,31 @@ def _take(ref: int, n: int) -> Any:
     return ddspy_take(ref, n)
 
 
-def _fast_encoder(msg_type: type[IdlStruct]) -> Callable[[Any], bytes] | None:
-    """The generated serializer of a :mod:`~wadc_ros._msgs` type (None for other classes)."""
+CODEC_ENV = "WADC_ROS_CODEC"
+"""Environment variable selecting the serializer of publishers and subscriptions created from
+then on: ``generated`` (default, :func:`wadc_ros._msgs.encoder`/``decoder``) or
+``cyclonedds`` (cyclonedds-python's own, for comparisons; the bytes are the same)."""
+
+
+def _generated_codec(msg_type: type[IdlStruct]) -> str | None:
+    if os.environ.get(CODEC_ENV, "generated") == "cyclonedds":
+        return None
     ros = getattr(msg_type, "__ros_type__", None)
     if ros is None or _msgs.get_type(ros) is not msg_type:
         return None
-    return _msgs.encoder(ros)
+    return ros
+
+
+def _fast_encoder(msg_type: type[IdlStruct]) -> Callable[[Any], bytes] | None:
+    """The generated serializer of a :mod:`~wadc_ros._msgs` type (None for other classes)."""
+    ros = _generated_codec(msg_type)
+    return None if ros is None else _msgs.encoder(ros)
 
 
 def _fast_decoder(msg_type: type[IdlStruct]) -> Callable[[Any], Any] | None:
     """The generated deserializer of a :mod:`~wadc_ros._msgs` type (None for other classes)."""
-    ros = getattr(msg_type, "__ros_type__", None)
-    if ros is None or _msgs.get_type(ros) is not msg_type:
-        return None
-    return _msgs.decoder(ros)
+    ros = _generated_codec(msg_type)
+    return None if ros is None else _msgs.decoder(ros)
 
 
 # --------------------------------------------------------------------------------------------
@@ -674,6 +685,28 @@ class Subscription:
             for data, info in ret
             if info.valid_data
         ]
+
+    def take_raw_data(self, n: int = 1024) -> list[tuple[bytes, int]]:
+        """Take up to ``n`` samples as ``(cdr bytes, source time stamp ns)`` tuples.
+
+        The cheapest way to get samples out of the reader (a recorder takes thousands per
+        second): no decoding and no :class:`RawSample` objects.
+
+        Parameters
+        ----------
+        n : int
+            Maximum number of samples.
+
+        Returns
+        -------
+        list of (bytes, int)
+            The exact bytes received and the writer's time stamp, oldest first.
+        """
+        assert self._reader is not None, "subscription is closed"
+        ret = _take(self._ref, n)
+        if type(ret) is int:
+            raise DDSException(ret, f"taking raw samples on {self.topic}")
+        return [(data, info.source_timestamp) for data, info in ret if info.valid_data]
 
     def wait(self, timeout_s: float) -> bool:
         """Block until data is available or the time limit passes.
