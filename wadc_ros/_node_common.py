@@ -8,6 +8,7 @@ parsed as YAML) and ``--params-file FILE.yaml`` (``/**:`` or ``<node name>:`` se
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import signal
@@ -26,6 +27,7 @@ __all__ = [
     "TOPICS",
     "GRAPH_QOS",
     "StopFlag",
+    "freeze_gc",
     "parse_parameters",
     "pmu_topic",
     "wait_matched",
@@ -170,6 +172,18 @@ def wait_matched(
             return True
         time.sleep(0.005)
     return False
+
+
+def freeze_gc() -> None:
+    """Collect once and move every object alive now out of the garbage collector's reach.
+
+    Called by the nodes after their set-up, before the loop: a node process holds about 120 000
+    long-lived objects (numpy, scipy, numba, the model), and a full collection over them takes
+    about 30 ms, long enough to miss several reporting periods. Frozen objects are never
+    scanned again, so the collections during the run only look at the loop's own garbage.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 def write_result(path: str, data: dict[str, Any]) -> None:

@@ -18,6 +18,7 @@ from ._node_common import (
     NAMESPACE,
     TOPICS,
     StopFlag,
+    freeze_gc,
     log,
     or_exit,
     parse_parameters,
@@ -66,11 +67,13 @@ def main(argv: list[str] | None = None) -> int:
         sub_clock = None if lockstep else node.create_subscription(TOPICS["clock"], M.Clock, CLOCK)
         sub = node.create_subscription(TOPICS["aligned"], M.PdcFrame, GRAPH_QOS)
         period, buffered, ref, last_step = sc.period_s, [], None, None
+        freeze_gc()
 
         def emit(now_s: float) -> None:
             pub_cmd.publish(core.step(now_s))
             pub_st.publish(core.status(now_s))
 
+        cpu0, tcpu0 = time.process_time(), time.thread_time()
         while not stop:
             msgs = sub.take()
             if lockstep:
@@ -104,10 +107,18 @@ def main(argv: list[str] | None = None) -> int:
                     emit(now)
                     last_step = now
             if not msgs:
-                sub.wait(0.05 if lockstep else 0.002)
-        write_result(
-            p["result_file"], {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
-        )
+                timeout = 0.05
+                if not lockstep:  # sleep until the next release or hold step, not a fixed poll
+                    nxt = core.link.next_release_s()
+                    if nxt is not None:
+                        timeout = min(timeout, nxt - now)
+                    if last_step is not None:
+                        timeout = min(timeout, last_step + 1.5 * period - now)
+                sub.wait(max(0.0, timeout))
+        res = {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
+        res["loop_cpu_s"] = time.process_time() - cpu0
+        res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
+        write_result(p["result_file"], res)
         return 0
     finally:
         node.close()

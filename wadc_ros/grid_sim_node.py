@@ -18,6 +18,7 @@ from ._node_common import (
     NAMESPACE,
     TOPICS,
     StopFlag,
+    freeze_gc,
     log,
     or_exit,
     parse_parameters,
@@ -67,7 +68,9 @@ def main(argv: list[str] | None = None) -> int:
         if not wait_matched(need, stop, p["start_timeout_s"]):
             log(NODE, "start handshake timed out or stopped")
             return 1
+        freeze_gc()
         t_wall0 = time.monotonic()
+        cpu0, tcpu0 = time.process_time(), time.thread_time()
         deadline_misses = 0
         absent = False
 
@@ -112,12 +115,14 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 target = t_wall0 + core.t + sc.period_s
                 while (left := target - time.monotonic()) > 0 and not stop:
-                    sub_cmd.wait(min(left, 0.005))
+                    sub_cmd.wait(left)  # returns as soon as a command arrives
                     take(time.monotonic() - t_wall0)
                 take(time.monotonic() - t_wall0)
             core.advance_step()
             publish()
         res = core.result()
+        res["loop_cpu_s"] = time.process_time() - cpu0
+        res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         res.update(clock=clock, deadline_misses=deadline_misses, wall_s=time.monotonic() - t_wall0)
         write_result(p["result_file"], res)
         return 0

@@ -15,6 +15,7 @@ from ._node_common import (
     NAMESPACE,
     TOPICS,
     StopFlag,
+    freeze_gc,
     log,
     or_exit,
     parse_parameters,
@@ -58,7 +59,9 @@ def main(argv: list[str] | None = None) -> int:
             log(NODE, "start handshake timed out or stopped")
             return 1
         sub_raw = node.create_subscription(TOPICS["raw"], M.PdcFrame, GRAPH_QOS)
+        freeze_gc()
         ref = None  # (simulated time s, wall time s) of the latest raw message (realtime)
+        cpu0, tcpu0 = time.process_time(), time.thread_time()
         while not stop:
             msgs = sub_raw.take()
             for raw in msgs:
@@ -83,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             if not msgs:
                 sub_raw.wait(timeout)
         res = core.result()
+        res["loop_cpu_s"] = time.process_time() - cpu0
+        res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         res["clock"] = "lockstep" if lockstep else "realtime"
         write_result(p["result_file"], res)
         return 0
