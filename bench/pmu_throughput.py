@@ -18,7 +18,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.ros.test_nodes_core import write_scenario  # noqa: E402
+from bench._common import write_scenario  # noqa: E402
 from wadc_ros._orchestrate import run_scenario  # noqa: E402
 from wadc_ros._recorder import read_recording  # noqa: E402
 

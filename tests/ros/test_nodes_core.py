@@ -1,19 +1,20 @@
 """The node cores driven without any network: lockstep semantics, damping, watchdog, bad input.
 
-Also provides the helpers the graph tests use: a hand-made controller file (washout + lead-lag
-from ``P_16_17`` to the voltage references of G3, G7 and G8) and a scenario writer.
+Re-exports the helpers the graph tests use (from ``bench/_common.py``, shared with the
+benchmarks): a hand-made controller file (washout + lead-lag from ``P_16_17`` to the voltage
+references of G3, G7 and G8) and a scenario writer.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from bench._common import write_controller, write_scenario  # also used by other tests
 from wadc_ros import _msgs as M
 from wadc_ros._controller import load_controller_file
 from wadc_ros._grid_sim import GridSimCore, min_delay_s, steps_ahead
@@ -21,98 +22,6 @@ from wadc_ros._orchestrate import run_in_process
 from wadc_ros._pmu_pdc_node import STEP_FRAME_ID, PmuPdcCore, step_marker
 from wadc_ros._scenario import load_scenario
 from wadc_ros._wadc_node import WadcCore, pdc_signals
-
-# Washout 5 s, lead-lag (1 + 2 s) / (1 + 0.05 s), gain -0.02 pu/pu: on the linear ieee39 model
-# the 0.66 Hz interarea mode goes from 6.2 % to 18.6 % damping (10 % with 200 ms loop delay).
-K, T1, T2, TW = 0.02, 2.0, 0.05, 5.0
-
-
-def write_controller(path: Path, gens=("G3", "G7", "G8"), limit: float = 0.1, **over) -> Path:
-    """Write the hand-made test controller (``wadc-controller`` v1, continuous time)."""
-    c = [-T1 / T2, 1 - T1 / T2]
-    doc = {
-        "format": "wadc-controller",
-        "version": 1,
-        "name": "LL1",
-        "description": "washout + lead-lag on P_16_17 (test controller)",
-        "case": "ieee39",
-        "sample_time_s": None,
-        "A": [[-1 / TW, 0.0], [-1 / T2, -1 / T2]],
-        "B": [[1 / TW], [1 / T2]],
-        "C": [[-K * c[0], -K * c[1]] for _ in gens],
-        "D": [[-K * T1 / T2] for _ in gens],
-        "states": ["xw", "xl"],
-        "inputs": [
-            {"signal": "P_16_17", "unit": "pu", "base_mva": 100.0, "operating_point": 2.2402}
-        ],
-        "outputs": [
-            {"generator": g, "signal": f"vref_{g}", "unit": "pu", "min": -limit, "max": limit}
-            for g in gens
-        ],
-        "metadata": {},
-    }
-    doc.update(over)
-    path.write_text(json.dumps(doc))
-    return path
-
-
-def write_scenario(
-    path: Path,
-    controller: Path | None,
-    t_end: float = 6.0,
-    delay_s: float = 0.0,
-    loss_p: float = 0.0,
-    clock: str = "lockstep",
-    watchdog_s: float = 0.5,
-    n_pmus: int = 2,
-    seed: int = 3,
-) -> Path:
-    """Write a bus-16 fault scenario; ``delay_s`` is split over the two controller links."""
-    pmus = [("16", 16, '["16_17", "16_19"]'), ("17", 17, '["17_18", "17_27"]')]
-    extra = [(str(100 + k), b, "[]") for k, b in enumerate(range(1, 30)) if b not in (16, 17)]
-    pmus = (pmus + extra)[:n_pmus]
-    text = f"""
-[scenario]
-name = "test_bus16"
-case = "ieee39"
-t_end_s = {t_end}
-seed = {seed}
-clock = "{clock}"
-
-[[events]]
-type = "bus_fault"
-bus = 16
-t_on = 0.5
-t_clear = 0.5667
-"""
-    for pid, bus, lines in pmus:
-        text += f"\n[[pmus]]\nid = {pid}\nbus = {bus}\nlines = {lines}\nrate = 60\n"
-    loss = f'loss = {{ kind = "bernoulli", p = {loss_p} }}' if loss_p else ""
-    text += f"""
-[pdc]
-wait_window_s = 0.02
-
-[links.pmu_to_pdc]
-delay_s = 0.002
-{loss}
-
-[links.pdc_to_controller]
-delay_s = {delay_s / 2}
-{loss}
-
-[links.controller_to_exciter]
-delay_s = {delay_s / 2}
-{loss}
-
-[controller]
-file = "{controller if controller else "none"}"
-
-[grid]
-watchdog_s = {watchdog_s}
-modulation_limit = 0.1
-"""
-    path.write_text(text)
-    return path
 
 
 @pytest.fixture(scope="module")
