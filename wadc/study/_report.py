@@ -1,0 +1,299 @@
+"""The study report: Markdown with PNG figures, every number from a run the study made.
+
+Regenerates the seed's Table I (electromechanical modes), Table III (interarea damping open and
+closed loop on the full linear model), Tables IV and V (line outages and tie-line transfers),
+Fig. 6 (G5 speed after a torque impulse, linear) and Figs. 7-9 (nonlinear tie-line flows after
+faults), and sets the damping estimated from every nonlinear response (matrix pencil) beside
+the linear prediction for the same operating point and loop delay.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wadc.study._study import RunOutcome, StudySpec, nearest_mode
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+def _num(x: float | None, fmt: str = ".2f") -> str:
+    return "-" if x is None else format(x, fmt)
+
+
+def table_i(out: Path) -> tuple[str, dict]:
+    """Electromechanical modes of the nominal case (open loop)."""
+    from wadc.grid import DynamicModel, linearize, load_case, modal_analysis
+
+    model = DynamicModel(load_case("ieee39"))
+    lin = linearize(model)
+    ma = modal_analysis(lin.A, model, [list(g) for g in lin.groups])
+    rows = ["| # | f (Hz) | damping (%) | kind | dominant generators |", "|---|---|---|---|---|"]
+    for k, m in enumerate(ma.modes, start=1):
+        top = sorted(m.participation.items(), key=lambda kv: -kv[1])[:3]
+        dom = ", ".join(g for g, p in top if p >= 0.2)
+        rows.append(f"| {k} | {m.freq_hz:.3f} | {100 * m.damping:.2f} | {m.kind} | {dom} |")
+    groups = "  ".join("(" + ", ".join(g) + ")" for g in ma.groups)
+    return "\n".join(rows) + f"\n\nCoherent groups: {groups}\n", ma.to_dict()
+
+
+def table_iii(spec: StudySpec, out: Path) -> tuple[str, list[dict]]:
+    """Interarea modes open and closed loop on the full linear model, no delay (Table III)."""
+    from wadc.design._controller_file import read_controller, to_statespace
+    from wadc.design._verify import interarea_comparison
+    from wadc.grid import DynamicModel, linearize, load_case, modal_analysis
+
+    model = DynamicModel(load_case("ieee39"))
+    lin = linearize(model)
+    modal = modal_analysis(lin.A, model, [list(g) for g in lin.groups])
+    names = [n for n, f in spec.controllers.items() if f is not None]
+    head = "| mode | open f (Hz) | open damping (%) | " + " | ".join(
+        f"{n} f (Hz) | {n} damping (%)" for n in names
+    )
+    rows = [head + " |", "|" + "---|" * (3 + 2 * len(names))]
+    data: list[dict] = []
+    per = {}
+    for n in names:
+        cs = read_controller(spec.controllers[n])
+        cmp, _ = interarea_comparison(
+            lin,
+            model,
+            modal,
+            to_statespace(cs),
+            [o.signal for o in cs.outputs],
+            [i.signal for i in cs.inputs],
+        )
+        per[n] = cmp
+    for k, m in enumerate(modal.interarea()):
+        cells = [str(k + 1), f"{m.freq_hz:.3f}", f"{100 * m.damping:.2f}"]
+        entry = {"mode": k + 1, "open": {"freq_hz": m.freq_hz, "damping": m.damping}}
+        for n in names:
+            c = per[n][k]
+            cells += [f"{c.closed_freq_hz:.3f}", f"{100 * c.closed_damping:.2f}"]
+            entry[n] = {"freq_hz": c.closed_freq_hz, "damping": c.closed_damping}
+        rows.append("| " + " | ".join(cells) + " |")
+        data.append(entry)
+    return "\n".join(rows) + "\n", data
+
+
+def robustness_tables(spec: StudySpec, out: Path) -> tuple[str, dict]:
+    """Tables IV and V from the design files' robustness sweeps."""
+    from wadc.design._pipeline import load_design
+    from wadc.design._robustness import robustness_sweep
+
+    text, data = [], {}
+    by_file = {str(f): n for n, f in spec.controllers.items() if f is not None}
+    for d in spec.design_files:
+        ds = load_design(d)
+        cfile = (d.parent / ds.controller_file).resolve() if ds.controller_file else None
+        name = by_file.get(str(cfile))
+        if name is None:
+            continue
+        rows = robustness_sweep(ds, cfile, out_dir=out / "robustness", progress=True)
+        data[name] = rows
+        for kind, title in (("outage", "Table IV"), ("transfer", "Table V")):
+            sel = [r for r in rows if r.get("kind") == kind]
+            if not sel:
+                continue
+            text.append(f"**{title}, {name}** (closed-loop interarea modes, full linear model)\n")
+            text.append("| operating point | modes: f (Hz) / open % / closed % | min closed (%) |")
+            text.append("|---|---|---|")
+            for r in sel:
+                if "error" in r:
+                    text.append(f"| {r['label']} | error: {r['error']} | - |")
+                    continue
+                ms = "; ".join(
+                    f"{m['closed']['freq_hz']:.2f} / {100 * m['open']['damping']:.1f} / "
+                    f"{100 * m['closed']['damping']:.1f}"
+                    for m in r["modes"]
+                )
+                text.append(f"| {r['label']} | {ms} | {_pct(r.get('min_closed_damping'))} |")
+            text.append("")
+    return "\n".join(text), data
+
+
+def fig6(spec: StudySpec, out: Path) -> Path:
+    """Linear impulse response of G5's speed to a torque impulse at G5 (Fig. 6)."""
+    from wadc.design._controller_file import read_controller, to_statespace
+    from wadc.design._verify import impulse_responses
+    from wadc.grid import DynamicModel, linearize, load_case
+
+    plt = _plt()
+    lin = linearize(DynamicModel(load_case("ieee39")))
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for name, f in spec.controllers.items():
+        if f is None:
+            t, y = impulse_responses(lin, None, [], [])
+        else:
+            cs = read_controller(f)
+            t, y = impulse_responses(
+                lin,
+                to_statespace(cs),
+                [o.signal for o in cs.outputs],
+                [i.signal for i in cs.inputs],
+            )
+        ax.plot(t, y, label=name)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("speed deviation of G5 (pu per pu s)")
+    ax.set_title("Fig. 6: G5 speed after a torque impulse at G5 (full linear model)")
+    ax.legend()
+    path = out / "fig6_impulse_w_G5.png"
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def run_figures(outcomes: Sequence[RunOutcome], out: Path) -> list[tuple[str, Path]]:
+    """One figure per scenario and signal, the controllers overlaid."""
+    plt = _plt()
+    figs = []
+    by_scen: dict[str, list[RunOutcome]] = {}
+    for o in outcomes:
+        by_scen.setdefault(o.scenario, []).append(o)
+    for scen, runs in by_scen.items():
+        spec = runs[0].spec
+        for sig in (*spec.signals, *spec.speeds):
+            fig, ax = plt.subplots(figsize=(7, 3.5))
+            for o in runs:
+                data = o.lines.get(sig) if sig.startswith("P_") else o.speeds.get(sig)
+                if data is None or o.error:
+                    continue
+                scale = 100.0 if sig.startswith("P_") else 1.0
+                ax.plot(o.t, data * scale, label=o.controller, lw=1)
+            ax.set_xlabel("time (s)")
+            ax.set_ylabel("MW" if sig.startswith("P_") else "pu")
+            title = f"{spec.figure + ': ' if spec.figure else ''}{sig} after {scen}"
+            ax.set_title(title)
+            ax.legend()
+            path = out / f"{scen}_{sig}.png"
+            fig.savefig(path, dpi=110, bbox_inches="tight")
+            plt.close(fig)
+            figs.append((title, path))
+    return figs
+
+
+def damping_table(outcomes: Sequence[RunOutcome]) -> str:
+    """Nonlinear estimate beside the linear prediction, with the run's counters."""
+    rows = [
+        "| scenario | controller | signal | f (Hz) | damping (%) | linear f (Hz) "
+        "| linear damping (%) "
+        "| settling (s) | saturated (s) | frames lost / late | loop latency p50 / p99 (ms) "
+        "| recording |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for o in outcomes:
+        if o.error:
+            rows.append(f"| {o.scenario} | {o.controller} | error: {o.error} |" + " |" * 9)
+            continue
+        s = o.summary
+        osc = {**s.get("oscillation", {}), **o.estimate}
+        pred = nearest_mode(o.linear.get("modes", []), osc.get("freq_hz")) or {}
+        fr = s.get("frames", {})
+        lost = fr.get("lost_pmu_to_pdc", 0) + fr.get("lost_pdc_to_controller", 0)
+        lat = s.get("latency", {}) or {}
+        p50, p99 = lat.get("sim_p50_s"), lat.get("sim_p99_s")
+        rows.append(
+            f"| {o.scenario} | {o.controller} | {osc.get('signal', '-')} "
+            f"| {_num(osc.get('freq_hz'), '.3f')} "
+            f"| {_pct(osc.get('damping'))} | {_num(pred.get('freq_hz'), '.3f')} "
+            f"| {_pct(pred.get('damping'))} | {_num(osc.get('settling_time_s'), '.1f')} "
+            f"| {_num(s.get('saturation_time_s'), '.1f')} "
+            f"| {lost} / {fr.get('late_at_pdc', '-')} "
+            f"| {_num(p50 and 1e3 * p50, '.1f')} / {_num(p99 and 1e3 * p99, '.1f')} "
+            f"| {o.record.name if o.record else '-'} |"
+        )
+    return "\n".join(rows) + "\n"
+
+
+def write_report(
+    spec: StudySpec,
+    outcomes: Sequence[RunOutcome],
+    out: Path,
+    tables: bool = True,
+    command: str = "",
+) -> Path:
+    """Write ``report.md`` (and its figures and ``report.json``) into ``out``."""
+    from wadc import __version__
+
+    out.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {"study": spec.name, "runs": len(outcomes)}
+    md = [
+        f"# Study: {spec.name}",
+        "",
+        f"Generated {_dt.datetime.now(_dt.UTC).isoformat(timespec='seconds')} by wadc "
+        f"{__version__}" + (f" with `{command}`" if command else "") + ".",
+        "",
+        "Every number in this report comes from a run or a linearization this study made: the "
+        f"nonlinear runs went through the node graph ({spec.runner} runner, lockstep clock) and "
+        "each is listed below with its recording; the linear tables were computed from the "
+        "full-order linear model of the same case.",
+        "",
+    ]
+    if tables:
+        t1, d1 = table_i(out)
+        md += ["## Table I: electromechanical modes (open loop, full linear model)", "", t1]
+        doc["table_i"] = d1
+        t3, d3 = table_iii(spec, out)
+        md += ["## Table III: interarea modes with the controllers (full linear model)", "", t3]
+        doc["table_iii"] = d3
+        if spec.design_files:
+            t45, d45 = robustness_tables(spec, out)
+            md += ["## Tables IV and V: line outages and tie-line transfers", "", t45]
+            doc["robustness"] = d45
+        p6 = fig6(spec, out)
+        md += [
+            "## Fig. 6: G5 speed after a torque impulse (linear)",
+            "",
+            f"![Fig. 6]({p6.name})",
+            "",
+        ]
+    md += [
+        "## Nonlinear runs: damping estimated from each response beside the linear prediction",
+        "",
+        "The estimate is the dominant mode of the named signal in the run's band (0.2-1.0 Hz "
+        "unless the study says otherwise), fitted by the matrix pencil from 0.5 s after the last "
+        "event; the linear prediction is the closed-loop mode nearest in "
+        "frequency, at the scenario's operating point, with the scenario's loop delay as a Pade "
+        "approximation.",
+        "",
+        damping_table(outcomes),
+    ]
+    for title, path in run_figures(outcomes, out):
+        md += [f"### {title}", "", f"![{title}]({path.name})", ""]
+    md += ["## Runs", ""]
+    for o in outcomes:
+        md.append(
+            f"- {o.scenario} / {o.controller}: scenario `{o.spec.scenario.name}`, "
+            f"{'recording `runs/' + o.record.name + '`' if o.record else 'no recording'}, "
+            f"{o.wall_s:.1f} s wall" + (f", ERROR {o.error}" if o.error else "")
+        )
+    path = out / "report.md"
+    path.write_text("\n".join(md) + "\n")
+    (out / "report.json").write_text(json.dumps(doc, indent=1, default=_json_default))
+    return path
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, complex):
+        return {"re": x.real, "im": x.imag}
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return str(x)

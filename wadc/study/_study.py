@@ -1,0 +1,349 @@
+"""Study files: a set of scenarios run open loop and with each controller, and what came of it.
+
+A study file (TOML) names the controllers and the scenarios; :func:`run_study` runs every
+(scenario, controller) pair through the node graph in lockstep (three node processes over
+loopback DDS, or the same cores in one process), records each run to MCAP, estimates the damping
+of the interarea oscillation from each nonlinear response and the linear prediction for the same
+operating point, and hands everything to :mod:`wadc.study._report`.
+
+Format::
+
+    [study]
+    name = "..."
+    runner = "graph"        # or "in-process" (same cores, bit-for-bit equal, no DDS)
+    parallel = 2            # runs at a time
+    record = true           # one MCAP file per run (graph runner)
+    design_files = ["../design/C1.toml"]   # for the robustness tables (optional)
+
+    [controllers]
+    "open loop" = "none"
+    C1 = "../controllers/C1.json"
+
+    [[runs]]
+    scenario = "../scenarios/bus16_fault.toml"
+    figure = "Fig. 8"       # optional: which figure of the seed it regenerates
+    signals = ["P_16_17"]   # monitored line flows to plot ("P_" + PMU line name)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+import tomllib
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+class StudyError(ValueError):
+    """A malformed study file; the message names the file, field and value."""
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One scenario of a study."""
+
+    scenario: Path
+    figure: str = ""
+    signals: tuple[str, ...] = ("P_16_17",)
+    speeds: tuple[str, ...] = ()
+    damping_signal: str = "P_16_17"
+    band_hz: tuple[float, float] = (0.2, 1.0)
+
+
+@dataclass(frozen=True)
+class StudySpec:
+    """A validated study file."""
+
+    name: str
+    path: Path
+    runner: str
+    parallel: int
+    record: bool
+    controllers: dict[str, Path | None]
+    runs: tuple[RunSpec, ...]
+    design_files: tuple[Path, ...] = ()
+    text: str = ""
+
+
+@dataclass
+class RunOutcome:
+    """One (scenario, controller) run: its summary, traces, and the linear prediction."""
+
+    scenario: str
+    controller: str
+    spec: RunSpec
+    summary: dict[str, Any]
+    t: np.ndarray
+    lines: dict[str, np.ndarray]
+    speeds: dict[str, np.ndarray]
+    record: Path | None
+    wall_s: float
+    linear: dict[str, Any] = field(default_factory=dict)
+    error: str = ""
+    estimate: dict[str, Any] = field(default_factory=dict)
+
+
+def _err(path: Path, fld: str, value: Any, why: str) -> StudyError:
+    return StudyError(f"{path}: field {fld}: value {value!r} {why}")
+
+
+def load_study(path: str | os.PathLike[str]) -> StudySpec:
+    """Read and validate a study file (paths in it are relative to the file)."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+        doc = tomllib.loads(text)
+    except OSError as exc:
+        raise StudyError(f"{p}: cannot be read: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"{p}: not valid TOML: {exc}") from None
+    unknown = set(doc) - {"study", "controllers", "runs"}
+    if unknown:
+        raise _err(p, "<top level>", sorted(unknown), "are unknown tables")
+    st = doc.get("study", {})
+    base = p.parent
+    runner = st.get("runner", "graph")
+    if runner not in ("graph", "in-process"):
+        raise _err(p, "study.runner", runner, "is not 'graph' or 'in-process'")
+    parallel = st.get("parallel", 2)
+    if not isinstance(parallel, int) or isinstance(parallel, bool) or parallel < 1:
+        raise _err(p, "study.parallel", parallel, "must be a positive integer")
+    ctrls: dict[str, Path | None] = {}
+    for name, f in doc.get("controllers", {"open loop": "none"}).items():
+        if not isinstance(f, str):
+            raise _err(p, f"controllers.{name}", f, "must be a file name or 'none'")
+        if f.lower() == "none":
+            ctrls[name] = None
+            continue
+        cp = (base / f).resolve()
+        if not cp.is_file():
+            raise _err(p, f"controllers.{name}", f, "is not a file")
+        ctrls[name] = cp
+    runs = []
+    for k, r in enumerate(doc.get("runs", [])):
+        if "scenario" not in r:
+            raise _err(p, f"runs[{k}].scenario", None, "is required")
+        sp = (base / r["scenario"]).resolve()
+        if not sp.is_file():
+            raise _err(p, f"runs[{k}].scenario", r["scenario"], "is not a file")
+        extra = set(r) - {"scenario", "figure", "signals", "speeds", "damping_signal", "band_hz"}
+        if extra:
+            raise _err(p, f"runs[{k}]", sorted(extra), "are unknown fields")
+        runs.append(
+            RunSpec(
+                sp,
+                str(r.get("figure", "")),
+                tuple(r.get("signals", ["P_16_17"])),
+                tuple(r.get("speeds", [])),
+                str(r.get("damping_signal", "P_16_17")),
+                tuple(float(x) for x in r.get("band_hz", (0.2, 1.0))),
+            )
+        )
+    if not runs:
+        raise _err(p, "runs", [], "must name at least one scenario")
+    designs = tuple((base / d).resolve() for d in st.get("design_files", []))
+    for d in designs:
+        if not d.is_file():
+            raise _err(p, "study.design_files", str(d), "is not a file")
+    return StudySpec(
+        name=str(st.get("name", p.stem)),
+        path=p.resolve(),
+        runner=runner,
+        parallel=parallel,
+        record=bool(st.get("record", True)),
+        controllers=ctrls,
+        runs=tuple(runs),
+        design_files=designs,
+        text=text,
+    )
+
+
+def _one_run(
+    spec: RunSpec, cname: str, cfile: Path | None, runner: str, out: Path, record: bool
+) -> RunOutcome:
+    from wadc_ros._controller import load_controller_file
+    from wadc_ros._orchestrate import run_in_process, run_scenario
+    from wadc_ros._scenario import load_scenario
+
+    sc = load_scenario(spec.scenario)
+    tag = f"{sc.name}__{cname.replace(' ', '_')}"
+    t0 = time.monotonic()
+    rec = None
+    try:
+        if runner == "graph":
+            rec = out / "runs" / f"{tag}.mcap" if record else None
+            res = run_scenario(
+                spec.scenario,
+                record=rec,
+                controller_file=str(cfile) if cfile else "none",
+                workdir=out / "runs" / tag,
+            )
+        else:
+            ctl = load_controller_file(cfile, expected_case=sc.case) if cfile else None
+            res = run_in_process(sc, ctl)
+    except Exception as exc:  # noqa: BLE001 - one failing run is reported, not fatal
+        return RunOutcome(sc.name, cname, spec, {}, np.zeros(0), {}, {}, None, 0.0, error=f"{exc}")
+    g = res.results.get("grid_sim", {})
+    t = np.asarray(g.get("t", []), dtype=float)
+    p = np.asarray(g.get("p", []), dtype=float)
+    lines = {f"P_{n}": p[:, k] for k, n in enumerate(g.get("monitor", []))} if p.size else {}
+    w = np.asarray(g.get("w", []), dtype=float)
+    gens = g.get("generators", [])
+    speeds = {f"w_{n}": w[:, k] for k, n in enumerate(gens)} if w.size else {}
+    est = estimate_damping(t, {**lines, **speeds}, spec, sc)
+    return RunOutcome(
+        sc.name,
+        cname,
+        spec,
+        res.summary,
+        t,
+        lines,
+        speeds,
+        rec,
+        time.monotonic() - t0,
+        estimate=est,
+    )
+
+
+def estimate_damping(
+    t: np.ndarray, signals: Mapping[str, np.ndarray], spec: RunSpec, scenario: Any
+) -> dict[str, Any]:
+    """Dominant mode of ``spec.damping_signal`` in ``spec.band_hz`` after the last event.
+
+    The fit starts 0.5 s after the last event time of the scenario (fault cleared, pulse over)
+    and uses about ten samples per second (matrix pencil, :func:`wadc.grid.dominant_mode`).
+    """
+    from wadc.grid import dominant_mode
+
+    y = signals.get(spec.damping_signal)
+    if y is None or not len(t):
+        return {"signal": spec.damping_signal, "error": "signal not traced"}
+    t_last = max((tt for e in scenario.events for tt in e.times()), default=0.0)
+    sel = (t >= t_last + 0.5) & np.isfinite(y)
+    step = max(1, int(round(0.1 / float(np.median(np.diff(t))))))
+    m = dominant_mode(t[sel][::step], y[sel][::step], band_hz=spec.band_hz)
+    out: dict[str, Any] = {"signal": spec.damping_signal, "band_hz": list(spec.band_hz)}
+    if m is not None:
+        out.update(freq_hz=m.freq_hz, damping=m.damping, amplitude=m.amplitude)
+    return out
+
+
+def linear_prediction(scenario_file: Path, cfile: Path | None) -> dict[str, Any]:
+    """Interarea modes of the full linear model at the scenario's operating point.
+
+    Open loop, or closed with the controller and the scenario's constant loop delay (PDC to
+    controller plus controller to exciter, as a second-order Pade approximation).
+    """
+    from wadc.design._controller_file import read_controller, to_statespace
+    from wadc.design._delay import with_delay
+    from wadc.design._verify import interarea_comparison
+    from wadc.grid import DynamicModel, apply_operating_point, linearize, load_case, modal_analysis
+    from wadc_ros._scenario import load_scenario
+
+    sc = load_scenario(scenario_file)
+    case = apply_operating_point(load_case(sc.case), sc.operating_point)
+    model = DynamicModel(case)
+    lin = linearize(model)
+    modal = modal_analysis(lin.A, model, [list(g) for g in lin.groups])
+    delay = sc.links["pdc_to_controller"].delay_s + sc.links["controller_to_exciter"].delay_s
+    out: dict[str, Any] = {"delay_s": delay, "groups": modal.groups}
+    if cfile is None:
+        out["modes"] = [{"freq_hz": m.freq_hz, "damping": m.damping} for m in modal.interarea()]
+        return out
+    spec = read_controller(cfile)
+    k = to_statespace(spec)
+    if delay > 0:
+        k = with_delay(k, delay, on="outputs")
+    cmp, _ = interarea_comparison(
+        lin, model, modal, k, [o.signal for o in spec.outputs], [i.signal for i in spec.inputs]
+    )
+    out["modes"] = [
+        {
+            "freq_hz": c.closed_freq_hz,
+            "damping": c.closed_damping,
+            "open_freq_hz": c.open_freq_hz,
+            "open_damping": c.open_damping,
+        }
+        for c in cmp
+    ]
+    return out
+
+
+def nearest_mode(modes: Sequence[Mapping[str, Any]], freq_hz: float | None) -> dict | None:
+    """The mode of a linear prediction closest in frequency to a nonlinear estimate."""
+    if not modes or freq_hz is None:
+        return None
+    return dict(min(modes, key=lambda m: abs(m["freq_hz"] - freq_hz)))
+
+
+def run_study(
+    spec: StudySpec,
+    out: Path,
+    progress: bool = True,
+    on_run: Callable[[RunOutcome], None] | None = None,
+) -> list[RunOutcome]:
+    """Run every (scenario, controller) pair and the linear predictions; return the outcomes."""
+    from tqdm import tqdm
+
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(r, c, f) for r in spec.runs for c, f in spec.controllers.items()]
+    outcomes: list[RunOutcome] = []
+    with ThreadPoolExecutor(max_workers=spec.parallel) as pool:
+        futs = [pool.submit(_one_run, r, c, f, spec.runner, out, spec.record) for r, c, f in jobs]
+        bar = tqdm(total=len(futs), desc=f"study {spec.name}", unit="run", disable=not progress)
+        for fut in as_completed(futs):
+            o = fut.result()
+            outcomes.append(o)
+            if on_run:
+                on_run(o)
+            bar.update(1)
+        bar.close()
+    cache: dict[tuple[Path, Path | None], dict] = {}
+    for o in outcomes:
+        if o.error:
+            continue
+        key = (o.spec.scenario, spec.controllers[o.controller])
+        if key not in cache:
+            try:
+                cache[key] = linear_prediction(*key)
+            except Exception as exc:  # noqa: BLE001
+                cache[key] = {"error": str(exc)}
+        o.linear = cache[key]
+    order = {(r.scenario, c): k for k, (r, c, _) in enumerate(jobs)}
+    outcomes.sort(key=lambda o: order[(o.spec.scenario, o.controller)])
+    (out / "runs.json").write_text(json.dumps([_outcome_doc(o) for o in outcomes], indent=1))
+    return outcomes
+
+
+def _outcome_doc(o: RunOutcome) -> dict[str, Any]:
+    pred = nearest_mode(o.linear.get("modes", []), o.estimate.get("freq_hz"))
+    return {
+        "scenario": o.scenario,
+        "controller": o.controller,
+        "scenario_file": str(o.spec.scenario),
+        "record": str(o.record) if o.record else None,
+        "wall_s": o.wall_s,
+        "error": o.error,
+        "summary": _clean(o.summary),
+        "estimate": _clean(o.estimate),
+        "linear_prediction": pred,
+    }
+
+
+def _clean(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, np.generic):
+        return x.item()
+    return x
