@@ -1,0 +1,227 @@
+"""Delay-aware design: the communication delay in the design plant (Pade approximation).
+
+A design file may carry a ``[delay]`` table::
+
+    [delay]
+    delay_s = 0.15       # loop delay put into the design plant (s)
+    order = 2            # Pade order per channel
+    on = "outputs"       # "outputs": on the measurements; "inputs": on the commands
+
+:func:`run_delay_design` runs :func:`wadc.design.run_design` unchanged except that the stable
+design plant (after :func:`~wadc.design._plant.remove_marginal_modes`) gets the delay on its
+measured outputs (or its control inputs) by :func:`wadc.design._delay.with_delay`; the
+regulated outputs (``dw_coi_*``) stay undelayed, since they are performance variables, not
+signals the controller sees. Reduction, weights, synthesis and verification then run as for
+any design. The hook is a scoped replacement of the pipeline's ``remove_marginal_modes`` for
+the duration of the call (the pipeline module is not edited); a lock makes concurrent calls in
+one process safe.
+
+The controller file's metadata gains ``design_delay`` (``delay_s``, ``order``, ``on``,
+``channels``) and the verification on the full linear model with the same Pade delay
+(``interarea_damping_with_delay``).
+"""
+
+from __future__ import annotations
+
+import threading
+import tomllib
+from collections.abc import Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+
+from . import _pipeline
+from ._controller_file import read_controller, write_controller
+from ._delay import with_delay
+from ._pipeline import DesignError, DesignResult, DesignSpec, design_from_dict, run_design
+
+__all__ = ["DelaySpec", "delay_from_dict", "load_delay_design", "run_delay_design"]
+
+_LOCK = threading.Lock()
+
+
+@dataclass(frozen=True)
+class DelaySpec:
+    """Delay in the design plant.
+
+    Attributes
+    ----------
+    delay_s : float
+        Delay (s) on each delayed channel; 0 gives the delay-unaware design.
+    order : int
+        Pade order (numerator and denominator) per channel.
+    on : str
+        ``"outputs"`` (measurements) or ``"inputs"`` (commands).
+    """
+
+    delay_s: float = 0.0
+    order: int = 2
+    on: str = "outputs"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dictionary (for metadata)."""
+        return {"delay_s": self.delay_s, "order": self.order, "on": self.on}
+
+
+def delay_from_dict(d: Mapping[str, Any], where: str = "<design>") -> DelaySpec:
+    """Validate a ``[delay]`` table.
+
+    Parameters
+    ----------
+    d : mapping
+        The table (``delay_s``, ``order``, ``on``).
+    where : str
+        Name used in error messages.
+
+    Raises
+    ------
+    DesignError
+        On an unknown key or a bad value.
+    """
+    unknown = set(d) - {"delay_s", "order", "on"}
+    if unknown:
+        raise DesignError(f"{where}: [delay]: unknown key(s) {sorted(unknown)}")
+    delay = d.get("delay_s", 0.0)
+    if not isinstance(delay, int | float) or isinstance(delay, bool) or not delay >= 0:
+        raise DesignError(f"{where}: [delay] delay_s must be a number >= 0, got {delay!r}")
+    order = d.get("order", 2)
+    if not isinstance(order, int) or isinstance(order, bool) or not 1 <= order <= 6:
+        raise DesignError(f"{where}: [delay] order must be an integer 1..6, got {order!r}")
+    on = d.get("on", "outputs")
+    if on not in ("outputs", "inputs"):
+        raise DesignError(f"{where}: [delay] on must be 'outputs' or 'inputs', got {on!r}")
+    return DelaySpec(float(delay), order, on)
+
+
+def load_delay_design(path: str | Path) -> tuple[DesignSpec, DelaySpec]:
+    """Read a design file that may have a ``[delay]`` table.
+
+    Returns
+    -------
+    DesignSpec
+        The design without the ``[delay]`` table.
+    DelaySpec
+        The delay (zero when the table is missing).
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            doc = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"{path}: invalid TOML: {exc}") from exc
+    dly = delay_from_dict(doc.pop("delay", {}), str(path))
+    return design_from_dict(doc, path), dly
+
+
+def _regulated_labels(spec: DesignSpec, labels: list[str]) -> set[str]:
+    reg = spec.signals.get("regulated", "auto")
+    if reg == "auto":
+        return {n for n in labels if n.startswith("dw_coi_1_")}
+    return set(reg)
+
+
+@contextmanager
+def _delayed_plant(spec: DesignSpec, dly: DelaySpec, record: dict[str, Any]):
+    """Replace the pipeline's ``remove_marginal_modes`` by one that appends the delay."""
+    original = _pipeline.remove_marginal_modes
+
+    def patched(sys: control.StateSpace, *args: Any, **kwargs: Any):
+        stable, removed = original(sys, *args, **kwargs)
+        if dly.on == "outputs":
+            regulated = _regulated_labels(spec, list(stable.output_labels))
+            channels = [n for n in stable.output_labels if n not in regulated]
+        else:
+            channels = list(stable.input_labels)
+        record["channels"] = channels
+        record["plant_states_without_delay"] = int(stable.nstates)
+        delayed = with_delay(stable, dly.delay_s, on=dly.on, channels=channels, order=dly.order)
+        record["plant_states_with_delay"] = int(delayed.nstates)
+        return delayed, removed
+
+    with _LOCK:
+        _pipeline.remove_marginal_modes = patched
+        try:
+            yield
+        finally:
+            _pipeline.remove_marginal_modes = original
+
+
+def delayed_interarea_damping(res: DesignResult, dly: DelaySpec) -> list[dict[str, float]]:
+    """Interarea modes of the full linear model closed by the controller through the delay.
+
+    Parameters
+    ----------
+    res : DesignResult
+        A finished design (``lin``, ``modal``, ``controller``).
+    dly : DelaySpec
+        The delay (Pade, on the measurements or commands as in the design).
+
+    Returns
+    -------
+    list of dict
+        ``freq_hz`` (Hz) and ``damping`` (ratio) of the closed-loop mode nearest each open-loop
+        interarea mode.
+    """
+    from wadc.study._comm import closed_loop_eigs_with_delay
+
+    ev = closed_loop_eigs_with_delay(
+        res.lin,
+        res.controller,
+        delay_meas_s=dly.delay_s if dly.on == "outputs" else 0.0,
+        delay_cmd_s=dly.delay_s if dly.on == "inputs" else 0.0,
+        order=dly.order,
+    )
+    out = []
+    for m in res.modal.interarea():
+        z = ev[np.argmin(np.abs(ev - m.eigenvalue))]
+        out.append(
+            {"freq_hz": float(abs(z.imag) / (2 * np.pi)), "damping": float(-z.real / abs(z))}
+        )
+    return out
+
+
+def run_delay_design(
+    spec: DesignSpec,
+    dly: DelaySpec,
+    out_dir: str | Path,
+    *,
+    controller_path: str | None = None,
+    plots: bool = True,
+    quiet: bool = False,
+) -> DesignResult:
+    """Run the design pipeline with the delay in the design plant.
+
+    Parameters
+    ----------
+    spec : DesignSpec
+        The design.
+    dly : DelaySpec
+        Delay in the design plant (``delay_s`` in s).
+    out_dir, controller_path, plots, quiet
+        As for :func:`wadc.design.run_design`.
+
+    Returns
+    -------
+    DesignResult
+        As from :func:`run_design`; the controller file's metadata gains ``design_delay`` and
+        ``interarea_damping_with_delay``.
+    """
+    record: dict[str, Any] = {}
+    if dly.delay_s > 0:
+        with _delayed_plant(spec, dly, record):
+            res = run_design(
+                spec, out_dir, controller_path=controller_path, plots=plots, quiet=quiet
+            )
+    else:
+        res = run_design(spec, out_dir, controller_path=controller_path, plots=plots, quiet=quiet)
+    if res.controller_path is not None:
+        cspec = read_controller(res.controller_path)
+        cspec.metadata["design_delay"] = {**dly.to_dict(), **record, "pade": True}
+        cspec.metadata["interarea_damping_with_delay"] = delayed_interarea_damping(res, dly)
+        write_controller(res.controller_path, cspec)
+    res.report["design_delay"] = {**dly.to_dict(), **record}
+    return res
