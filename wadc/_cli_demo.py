@@ -1,53 +1,93 @@
-"""``wadc demo``: the README's main job on the embedded 39-bus case.
+"""``wadc demo``: the README's main job on the embedded 39-bus case, end to end.
 
-Today it runs the small-signal study (power flow, modes, coherent groups, plots) and a nonlinear
-bus-16 fault; the design and the node graph join it as they land.
+1. Small-signal study of the 39-bus system (modes, coherent groups).
+2. Design: reuse ``controllers/C1.json`` when it is there (``--redesign`` runs
+   ``design/C1.toml`` again, about three minutes).
+3. The node graph (grid simulator, PMU/PDC, controller as three processes over loopback DDS, in
+   lockstep) runs a 4-cycle bus-16 fault with 50 ms of loop delay, open loop and with C1; the
+   closed-loop run is recorded to ``recordings/demo.mcap``.
+4. A short report (``out/demo/report.md`` with figures) sets the damping estimated from the
+   nonlinear responses beside the linear prediction.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import shutil
 import time
 from pathlib import Path
 
-import numpy as np
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from wadc.grid import BusFault, DynamicModel, linearize, load_case, modal_analysis, simulate
-    from wadc.grid._cli import plot_modes
+    from wadc.grid import DynamicModel, linearize, load_case, modal_analysis
+    from wadc.study._report import write_report
+    from wadc.study._study import RunSpec, StudySpec, run_study
 
+    t0 = time.monotonic()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     case = load_case("ieee39")
     model = DynamicModel(case)
-    print(f"{case.title}")
-    print(
-        f"power flow: {model.pf.iterations} iterations, generation {model.pf.pg.sum():.2f} MW, "
-        f"load {case.network.pd.sum():.2f} MW"
-    )
     lin = linearize(model)
     ma = modal_analysis(lin.A, model, [list(g) for g in lin.groups])
-    print(f"\nsmall-signal model: {lin.A.shape[0]} states")
+    print(f"1. {case.title}: {lin.A.shape[0]} states")
     print(ma.table())
-    (out / "modes.json").write_text(json.dumps(ma.to_dict(), indent=1))
-    plot_modes(ma, out / "plots")
-    t0 = time.perf_counter()
-    res = simulate(model, 20.0, [BusFault(16, 1.0, 1.0 + 4 / 60)])
-    wall = time.perf_counter() - t0
-    np.savez(out / "bus16_fault.npz", t=res.t, **res.channels)
-    p = res["P_16_17"] * case.network.base_mva
-    print(
-        f"\nbus-16 fault, 4 cycles: 20 s simulated in {wall:.1f} s ({20 / wall:.0f}x real time); "
-        f"line 16-17 swings {p[res.t > 1.1].min():.0f} .. {p[res.t > 1.1].max():.0f} MW "
-        f"around {p[0]:.0f} MW"
+
+    controller = ROOT / "controllers" / "C1.json"
+    if args.redesign or not controller.is_file():
+        from wadc.design._pipeline import load_design, run_design
+
+        print("\n2. design C1 (design/C1.toml) ...")
+        run_design(load_design(ROOT / "design" / "C1.toml"), out / "design")
+    else:
+        print(f"\n2. design: reusing {controller.relative_to(ROOT)} (--redesign to run it again)")
+
+    scenario = ROOT / "scenarios" / "demo_bus16_fault.toml"
+    spec = StudySpec(
+        name="demo: bus-16 fault, 50 ms loop delay",
+        path=scenario,
+        runner=args.runner,
+        parallel=2,
+        record=True,
+        controllers={"open loop": None, "C1": controller},
+        runs=(RunSpec(scenario, "Fig. 8", ("P_16_17",), ("w_G5",)),),
     )
-    print(f"\nwrote {out}/modes.json, {out}/plots/*.png, {out}/bus16_fault.npz")
-    return 0
+    print(f"\n3. node graph ({args.runner}): {scenario.relative_to(ROOT)}, open loop and C1 ...")
+    outcomes = run_study(spec, out, progress=not args.quiet)
+    failed = [o for o in outcomes if o.error]
+    for o in outcomes:
+        e = o.estimate
+        if o.error:
+            print(f"   {o.controller}: FAILED: {o.error}")
+            continue
+        print(
+            f"   {o.controller:>9}: interarea oscillation {e.get('freq_hz', float('nan')):.3f} Hz,"
+            f" damping {100 * e.get('damping', float('nan')):.1f} %"
+            f" (saturated {o.summary.get('saturation_time_s', 0.0):.1f} s)"
+        )
+    rec_dir = ROOT / "recordings"
+    rec_dir.mkdir(exist_ok=True)
+    demo_rec = None
+    for o in outcomes:
+        if o.controller == "C1" and o.record and o.record.is_file():
+            demo_rec = rec_dir / "demo.mcap"
+            shutil.copyfile(o.record, demo_rec)
+    report = write_report(spec, outcomes, out, tables=True, command="wadc demo")
+    print(f"\n4. report: {report}")
+    if demo_rec:
+        print(f"   recording: {demo_rec} (replay: wadc replay {demo_rec.relative_to(ROOT)})")
+    print(f"done in {time.monotonic() - t0:.0f} s")
+    return 1 if failed else 0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="the main job: the 39-bus study end to end")
     p.add_argument("--out", default="out/demo", help="output folder")
+    p.add_argument("--redesign", action="store_true", help="run the C1 design again")
+    p.add_argument(
+        "--runner", choices=("graph", "in-process"), default="graph", help="node graph runner"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_demo)

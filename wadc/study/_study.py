@@ -29,11 +29,12 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
 import os
 import time
 import tomllib
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -166,7 +167,13 @@ def load_study(path: str | os.PathLike[str]) -> StudySpec:
 
 
 def _one_run(
-    spec: RunSpec, cname: str, cfile: Path | None, runner: str, out: Path, record: bool
+    spec: RunSpec,
+    cname: str,
+    cfile: Path | None,
+    runner: str,
+    out: Path,
+    record: bool,
+    domain_id: int | None = None,
 ) -> RunOutcome:
     from wadc_ros._controller import load_controller_file
     from wadc_ros._orchestrate import run_in_process, run_scenario
@@ -184,6 +191,7 @@ def _one_run(
                 record=rec,
                 controller_file=str(cfile) if cfile else "none",
                 workdir=out / "runs" / tag,
+                domain_id=domain_id,
             )
         else:
             ctl = load_controller_file(cfile, expected_case=sc.case) if cfile else None
@@ -295,7 +303,10 @@ def run_study(
     out.mkdir(parents=True, exist_ok=True)
     jobs = [(r, c, f) for r in spec.runs for c, f in spec.controllers.items()]
     outcomes: list[RunOutcome] = []
-    with ThreadPoolExecutor(max_workers=spec.parallel) as pool:
+    # One worker process per concurrent run: a DDS domain belongs to a process, and each run's
+    # recorder joins its own domain.
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=spec.parallel, mp_context=ctx) as pool:
         futs = [pool.submit(_one_run, r, c, f, spec.runner, out, spec.record) for r, c, f in jobs]
         bar = tqdm(total=len(futs), desc=f"study {spec.name}", unit="run", disable=not progress)
         for fut in as_completed(futs):
