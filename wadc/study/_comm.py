@@ -144,6 +144,7 @@ def linear_delay_sweep(
     fixed_delay_s: float = 0.0,
     order: int = 4,
     split: float = 0.5,
+    max_step_s: float = 0.01,
 ) -> list[dict[str, Any]]:
     """Linear prediction of the interarea damping against the total link delay.
 
@@ -161,6 +162,8 @@ def linear_delay_sweep(
         Pade order per channel.
     split : float
         Fraction of the loop delay on the measurements (the rest on the commands).
+    max_step_s : float
+        Largest delay step (s) of the continuation of the modes between sweep points.
 
     Returns
     -------
@@ -170,19 +173,33 @@ def linear_delay_sweep(
         continued), ``min_interarea_damping``, ``max_real`` (1/s, angle reference excluded),
         ``stable``.
     """
+    from wadc.design._verify import track_by_continuation
+
     starts = sorted(modal.interarea(), key=lambda m: m.freq_hz)
     if not starts:
         raise ValueError("no interarea mode in the linear model")
-    z_prev = [m.eigenvalue for m in starts]
+    z_prev = [complex(m.eigenvalue) for m in starts]
+    if controller is not None:  # open -> closed loop at zero delay by root-locus continuation
+        u, y = list(controller.output_labels), list(controller.input_labels)
+        z_prev = [complex(z) for z in track_by_continuation(lin, controller, u, y, z_prev)]
+    tau_prev = -fixed_delay_s
     out = []
     for tau in delays_s:
         if controller is None:
             ev = np.linalg.eigvals(lin.A)
         else:
             tot = float(tau) + fixed_delay_s
-            ev = closed_loop_eigs_with_delay(
-                lin, controller, split * tot, (1 - split) * tot, order=order
-            )
+            # continue in delay steps of at most max_step_s, from the previous point
+            n_sub = max(1, int(math.ceil((tot - max(tau_prev + fixed_delay_s, 0.0)) / max_step_s)))
+            t0 = max(tau_prev + fixed_delay_s, 0.0)
+            for j in range(1, n_sub + 1):
+                tj = t0 + (tot - t0) * j / n_sub
+                ev = closed_loop_eigs_with_delay(
+                    lin, controller, split * tj, (1 - split) * tj, order=order
+                )
+                cand = ev[(np.abs(ev) > 1e-6) & (ev.imag > 0)]
+                z_prev = [complex(cand[np.argmin(np.abs(cand - z0))]) for z0 in z_prev]
+            tau_prev = float(tau)
         ev_nz = ev[np.abs(ev) > 1e-6]
         cand = ev_nz[ev_nz.imag > 0]
         z_prev = [complex(cand[np.argmin(np.abs(cand - z0))]) for z0 in z_prev]
