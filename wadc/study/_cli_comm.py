@@ -28,6 +28,7 @@ def _cmd_tune(args: argparse.Namespace) -> int:
         max_evals=args.max_evals,
         sat_weight=args.sat_weight,
         metric=args.metric,
+        linear_guard=not args.no_linear_guard,
         workers=args.workers,
         t_end_s=args.t_end,
         name=args.name,
@@ -113,6 +114,10 @@ def register(subparsers) -> None:
         "--metric", default="min", choices=["min", "dominant", "worst_mode"],
         help="damping per run: dominant mode on P_16_17, least-damped mode on any line, or the "
         "smaller (default)",
+    )  # fmt: skip
+    p.add_argument(
+        "--no-linear-guard", action="store_true",
+        help="do not penalise loops unstable on the full linear model with the loop delay",
     )  # fmt: skip
     p.add_argument("--t-end", type=float, default=None, help="override run length (s)")
     p.add_argument("--workers", type=int, default=2, help="processes (default 2)")

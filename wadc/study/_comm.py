@@ -406,14 +406,19 @@ def margins(
             continue
         nl, li = sweep_nl[name], sweep_lin.get(name, [])
         taus = [r["delay_s"] for r in nl]
-        out[name] = {
-            "nonlinear_stops_helping_s": crossing(taus, [r["damping"] for r in nl], ol_nl),
-            "nonlinear_destabilises_s": crossing(taus, [_least(r) for r in nl], 0.0),
-        }
+        unstable = crossing(taus, [_least(r) for r in nl], 0.0)
+        worse = crossing(taus, [r["damping"] for r in nl], ol_nl)
+        # an unstable loop does not help, whatever the dominant-mode fit says
+        helps = unstable if worse is None else worse if unstable is None else min(worse, unstable)
+        out[name] = {"nonlinear_stops_helping_s": helps, "nonlinear_destabilises_s": unstable}
         if li:
             tl = [r["delay_s"] for r in li]
-            out[name]["linear_stops_helping_s"] = crossing(tl, [r["damping"] for r in li], ol_lin)
-            out[name]["linear_destabilises_s"] = crossing(tl, [-r["max_real"] for r in li], 0.0)
+            un = crossing(tl, [-r["max_real"] for r in li], 0.0)
+            wo = crossing(tl, [r["damping"] for r in li], ol_lin)
+            out[name]["linear_stops_helping_s"] = (
+                un if wo is None else wo if un is None else min(wo, un)
+            )
+            out[name]["linear_destabilises_s"] = un
     return out
 
 

@@ -389,6 +389,8 @@ def tune(
     max_evals: int = 30,
     sat_weight: float = 0.0,
     metric: str = "min",
+    linear_guard: bool = True,
+    guard_weight: float = 10.0,
     workers: int = 2,
     t_end_s: float | None = None,
     signals: Sequence[str] = DEFAULT_SIGNALS,
@@ -415,6 +417,14 @@ def tune(
         Weight of the mean saturation fraction in the objective.
     metric : str
         Damping used per run (:func:`worst_damping`).
+    linear_guard : bool
+        Penalise a loop that is unstable on the full linear model with the first scenario's
+        loop delay (link delays + one PMU period of graph latency + half a period of ZOH, Pade
+        order 4): ``guard_weight * max(0, max Re lambda)`` (1/s) is added to the objective. The
+        saturation makes such a loop look well damped in the nonlinear runs (a relay-like limit
+        cycle), so without the guard the search drifts to high gains.
+    guard_weight : float
+        Weight of the guard (s).
     workers : int
         Processes of the pool (1: serial).
     t_end_s : float, optional
@@ -447,6 +457,7 @@ def tune(
             d["scenario"]["t_end_s"] = float(t_end_s)
         scen.append((d, str(f)))
     say = progress or (lambda _s: None)
+    guard = _LinearGuard(controller, scen[0][0]) if linear_guard else None
     history: list[dict[str, Any]] = []
     cache: dict[tuple, tuple[float, list]] = {}
 
@@ -458,10 +469,15 @@ def tune(
 
     def record(pv: dict[str, float], runs: list, phase: str) -> float:
         f = score(runs, sat_weight, metric)
+        max_re = guard.max_real(pv) if guard is not None else None
+        if max_re is not None:
+            f += guard_weight * max(0.0, max_re)
         key = tuple(round(pv[p], 6) for p in params)
         cache[key] = (f, runs)
         ds = [worst_damping(r, metric) for r in runs]
-        history.append({"phase": phase, "params": pv, "objective": f, "damping": ds})
+        history.append(
+            {"phase": phase, "params": pv, "objective": f, "damping": ds, "linear_max_real": max_re}
+        )
         txt = ", ".join(f"{p}={v:.3f}" for p, v in pv.items())
         say(f"[tune] {phase:<11} {txt}: objective {f:+.4f}, damping {_fmt_list(ds)}")
         return f
@@ -471,6 +487,11 @@ def tune(
         identity = {p: (1.0 if p != "washout_hz" else PARAMETERS[p][0]) for p in params}
         before = evaluate(controller, {}, scen, own_pool, signals)
         f0 = score(before, sat_weight, metric)
+        re0 = guard.max_real({}) if guard is not None else None
+        if re0 is not None:
+            f0 += guard_weight * max(0.0, re0)
+            say(f"[tune] linear guard: loop delay {1e3 * guard.delay_s:.1f} ms, original max Re "
+                f"{re0:+.4f} 1/s")  # fmt: skip
         say(f"[tune] original: objective {f0:+.4f}, damping {_fmt_list(_d(before, metric))}")
         open_loop = run_many([(d, p, None, tuple(signals)) for d, p in scen], own_pool)
         say(f"[tune] open loop: damping {_fmt_list(_d(open_loop, metric))}")
@@ -557,6 +578,16 @@ def tune(
         "signals": [f"P_{s}" for s in signals],
         "scenarios": [str(f) for f in scenario_files],
         "t_end_s_override": t_end_s,
+        "linear_guard": None
+        if guard is None
+        else {
+            "loop_delay_s": guard.delay_s,
+            "weight_s": guard_weight,
+            "max_real_before": re0,
+            "max_real_after": guard.max_real(pbest),
+            "model": "full linear model, Pade order 4, half the delay on measurements, half on "
+            "commands",
+        },
         "objective_before": f0,
         "objective_after": f_best,
         "worst_damping_before": _worst(before, metric),
@@ -575,6 +606,34 @@ def tune(
         scenarios=[str(f) for f in scenario_files],
         metric=metric,
     )
+
+
+class _LinearGuard:
+    """Largest real part of the full linear loop with the scenario's loop delay."""
+
+    def __init__(self, controller: Mapping[str, Any], scen: Mapping[str, Any]) -> None:
+        from ._comm import linear_model
+
+        links = scen.get("links", {})
+        rate = int((scen.get("pmus") or [{}])[0].get("rate", 60))
+        self.delay_s = (
+            float(links.get("pdc_to_controller", {}).get("delay_s", 0.0))
+            + float(links.get("controller_to_exciter", {}).get("delay_s", 0.0))
+            + 1.5 / rate
+        )
+        self.controller = controller
+        self.lin = linear_model(scen.get("scenario", {}).get("case", "ieee39"))[0]
+
+    def max_real(self, pv: Mapping[str, float]) -> float:
+        from ._comm import closed_loop_eigs_with_delay, controller_statespace
+
+        doc = transform_controller(
+            self.controller, pv.get("k", 1.0), pv.get("a", 1.0), pv.get("washout_hz")
+        )
+        ev = closed_loop_eigs_with_delay(
+            self.lin, controller_statespace(doc), self.delay_s / 2, self.delay_s / 2, order=4
+        )
+        return float(np.max(ev[np.abs(ev) > 1e-6].real))
 
 
 def _d(runs: Sequence[Mapping[str, Any]], metric: str = "min") -> list[float]:
