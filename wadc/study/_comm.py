@@ -215,11 +215,19 @@ def linear_delay_sweep(
                     for w in z_prev
                 ],
                 "min_interarea_damping": float(min(-w.real / abs(w) for w in z_prev)),
+                "min_damping_band": _min_band_damping(ev_nz),
                 "max_real": max_re,
                 "stable": bool(max_re < 0),
             }
         )
     return out
+
+
+def _min_band_damping(ev: np.ndarray, band_hz: tuple[float, float] = (0.1, 2.0)) -> float:
+    """Least damping ratio of the eigenvalues whose frequency lies in ``band_hz`` (Hz)."""
+    f = np.abs(ev.imag) / (2 * math.pi)
+    sel = ev[(f >= band_hz[0]) & (f <= band_hz[1])]
+    return float(np.min(-sel.real / np.abs(sel))) if sel.size else math.nan
 
 
 # ----------------------------------------------------------------------------------- nonlinear
@@ -437,8 +445,8 @@ def plot_delay_sweep(
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.6), sharey=True)
     panels = (
         ("damping", "damping", "dominant interarea mode (0.66 Hz, P_16_17)"),
-        ("worst_mode_damping", "min_interarea_damping", "least-damped mode (nl: any line; lin: "
-         "interarea modes)"),
+        ("worst_mode_damping", "min_damping_band", "least-damped 0.1-2 Hz mode (nl: any line; "
+         "lin: all eigenvalues)"),
     )  # fmt: skip
     for ax, (key_nl, key_lin, sub) in zip(axes, panels, strict=True):
         for k, (name, rows) in enumerate(sweep_nl.items()):
@@ -585,7 +593,7 @@ def run_delay_sweep(
         "",
         "Damping ratio (%): dominant interarea mode nonlinear (matrix pencil on P_16_17 of a "
         "lockstep run) / linear; least-damped mode nonlinear (significant 0.1-2 Hz mode on any "
-        "monitored line) / linear (least-damped interarea mode). Linear: "
+        "monitored line) / linear (least-damped eigenvalue in 0.1-2 Hz). Linear: "
         + doc["linear_method"]
         + ".",
         "",
@@ -596,7 +604,7 @@ def run_delay_sweep(
         cells = [
             f"{_pct(nl['delay'][n][k]['damping'])} / {_pct(li[n][k]['damping'])}; "
             f"{_pct(nl['delay'][n][k]['worst_mode_damping'])} / "
-            f"{_pct(li[n][k]['min_interarea_damping'])}"
+            f"{_pct(li[n][k]['min_damping_band'])}"
             for n in names
         ]
         lines.append(f"| {1e3 * tau:.0f} | " + " | ".join(cells) + " |")
