@@ -25,7 +25,17 @@ from pathlib import Path
 from typing import IO, Any
 
 from mcap.exceptions import McapError
-from mcap.records import Attachment, Channel, Header, Message, Metadata, Schema, Statistics
+from mcap.opcode import Opcode
+from mcap.records import (
+    Attachment,
+    Channel,
+    Header,
+    Message,
+    MessageIndex,
+    Metadata,
+    Schema,
+    Statistics,
+)
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -49,6 +59,25 @@ _COMPRESSION = {
     "none": CompressionType.NONE,
     "": CompressionType.NONE,
 }
+
+
+_OP_MESSAGE = 0x05
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")  # opcode, record length, channel, sequence, times
+
+
+def _fast_path_available(writer: Writer) -> bool:
+    """True if the mcap Writer has the internals :meth:`McapRecorder.write_batch` appends to
+    (mcap 1.x with chunking); otherwise batches go through ``Writer.add_message``."""
+    cb = getattr(writer, "_Writer__chunk_builder", None)
+    return (
+        cb is not None
+        and hasattr(writer, "_Writer__statistics")
+        and hasattr(writer, "_Writer__maybe_finalize_chunk")
+        and hasattr(writer, "_Writer__chunk_size")
+        and hasattr(getattr(cb, "record_writer", None), "_buffer")
+        and hasattr(cb, "message_indices")
+        and int(Opcode.MESSAGE) == _OP_MESSAGE
+    )
 
 
 class _FlushingStream:
@@ -172,6 +201,7 @@ class McapRecorder:
         self._last_flush = time.monotonic()
         self._closed = False
         self.message_count = 0
+        self._fast = _fast_path_available(self._writer)
 
         records = self._metadata_records(metadata or {})
         records.setdefault("software", {k: str(v) for k, v in versions.items()})
@@ -332,16 +362,19 @@ class McapRecorder:
                 raise RuntimeError(msg)
             cid = self._channel_id_locked(topic, type_name)
             seq = self._sequence[cid]
-            add = self._writer.add_message
-            for data, pub_ns in items:
-                add(
-                    channel_id=cid,
-                    log_time=log_time_ns,
-                    data=data,
-                    publish_time=pub_ns,
-                    sequence=seq,
-                )
-                seq += 1
+            if self._fast:
+                seq = self._append_fast(cid, seq, items, log_time_ns)
+            else:
+                add = self._writer.add_message
+                for data, pub_ns in items:
+                    add(
+                        channel_id=cid,
+                        log_time=log_time_ns,
+                        data=data,
+                        publish_time=pub_ns,
+                        sequence=seq,
+                    )
+                    seq += 1
             self._sequence[cid] = seq
             self.message_count += len(items)
             if (
@@ -349,6 +382,53 @@ class McapRecorder:
                 and time.monotonic() - self._last_flush >= self._flush_interval_s
             ):
                 self._flush_locked()
+
+    def _append_fast(self, cid: int, seq: int, items: list[tuple[bytes, int]], log_ns: int) -> int:
+        """Append Message records to the open chunk with one ``struct`` call each.
+
+        Writes exactly what ``Writer.add_message`` writes (records, message index entries,
+        chunk and file statistics, chunk boundaries; a test compares the files byte for byte)
+        without its dozen small writes per message.
+        """
+        w = self._writer
+        st = w._Writer__statistics  # type: ignore[attr-defined]
+        limit = w._Writer__chunk_size  # type: ignore[attr-defined]
+        pack = _MESSAGE_HEAD.pack
+        i, n = 0, len(items)
+        while i < n:
+            cb = w._Writer__chunk_builder  # type: ignore[attr-defined]
+            buf = cb.record_writer._buffer
+            index = cb.message_indices.get(cid)
+            if not index:
+                index = cb.message_indices[cid] = MessageIndex(channel_id=cid, records=[])
+            records, write, tell = index.records, buf.write, buf.tell
+            j = i
+            full = False
+            while j < n and not full:
+                data, pub_ns = items[j]
+                records.append((log_ns, tell()))
+                write(pack(_OP_MESSAGE, 22 + len(data), cid, seq, log_ns, pub_ns))
+                write(data)
+                seq += 1
+                j += 1
+                full = tell() > limit
+            if cb.num_messages == 0:
+                cb.message_start_time = log_ns
+            else:
+                cb.message_start_time = min(cb.message_start_time, log_ns)
+            cb.message_end_time = max(cb.message_end_time, log_ns)
+            cb.num_messages += j - i
+            if st.message_count == 0:
+                st.message_start_time = log_ns
+            else:
+                st.message_start_time = min(st.message_start_time, log_ns)
+            st.message_end_time = max(st.message_end_time, log_ns)
+            st.channel_message_counts[cid] += j - i
+            st.message_count += j - i
+            if full:
+                w._Writer__maybe_finalize_chunk()  # type: ignore[attr-defined]
+            i = j
+        return seq
 
     def write_message(
         self, topic: str, msg: Any, log_time_ns: int, publish_time_ns: int | None = None

@@ -64,6 +64,7 @@ __all__ = [
     "QosProfile",
     "RawSample",
     "Subscription",
+    "WaitGroup",
     "config_in_force",
     "dds_topic_name",
     "resolve_topic_name",
@@ -782,6 +783,34 @@ class Subscription:
         self._reader = None
 
 
+class WaitGroup:
+    """Block until any of several subscriptions has data (one DDS wait set over their readers).
+
+    Created by :meth:`Participant.create_wait_group`; closed with the participant.
+    """
+
+    def __init__(self, participant: Participant, subs: Iterable[Subscription]) -> None:
+        self._ws: WaitSet | None = WaitSet(participant._dp)
+        self._conds = [s._condition for s in subs]
+        for c in self._conds:
+            self._ws.attach(c)
+
+    def wait(self, timeout_s: float) -> bool:
+        """Block until one of the subscriptions has data or ``timeout_s`` (s) passes."""
+        assert self._ws is not None, "wait group is closed"
+        return self._ws.wait(max(0, int(timeout_s * 1e9))) > 0
+
+    def close(self) -> None:
+        """Detach the readers and delete the wait set."""
+        if self._ws is None:
+            return
+        for c in self._conds:
+            if c is not None:
+                self._ws.detach(c)
+        _delete_entity(self._ws)
+        self._ws = None
+
+
 def _poll(pred: Callable[[], bool], timeout_s: float, step_s: float = 0.01) -> bool:
     deadline = time.monotonic() + timeout_s
     while True:
@@ -872,6 +901,7 @@ class Participant:
         self._topics: dict[str, Topic] = {}
         self._publishers: list[Publisher] = []
         self._subscriptions: list[Subscription] = []
+        self._groups: list[WaitGroup] = []
         self._closed = False
         policies: list[Any] = []
         if security is not None:
@@ -1008,6 +1038,14 @@ class Participant:
         self._publish_graph()
         return sub
 
+    def create_wait_group(self, *subs: Subscription) -> WaitGroup:
+        """Return a :class:`WaitGroup` that wakes when any of ``subs`` has data."""
+        self._check_open()
+        group = WaitGroup(self, subs)
+        with self._lock:
+            self._groups.append(group)
+        return group
+
     def destroy(self, endpoint: Publisher | Subscription) -> None:
         """Delete a publisher or subscription and update ``ros_discovery_info``."""
         with self._lock:
@@ -1120,6 +1158,9 @@ class Participant:
         if self._closed:
             return
         self._closed = True
+        for group in self._groups:
+            group.close()
+        self._groups.clear()
         for sub in self._subscriptions:
             if sub.callback is not None and sub._condition is not None:
                 self._spin_ws.detach(sub._condition)

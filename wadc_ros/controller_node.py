@@ -66,6 +66,8 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         sub_clock = None if lockstep else node.create_subscription(TOPICS["clock"], M.Clock, CLOCK)
         sub = node.create_subscription(TOPICS["aligned"], M.PdcFrame, GRAPH_QOS)
+        # realtime: wake on a set or a clock tick (hold steps follow the clock), not a 2 ms poll
+        waiter = sub if lockstep else node.create_wait_group(sub, sub_clock)
         period, buffered, ref, last_step = sc.period_s, [], None, None
         freeze_gc()
 
@@ -93,11 +95,13 @@ def main(argv: list[str] | None = None) -> int:
                         emit(core.seq * period)
             else:
                 for c in sub_clock.take():
-                    ref = (M.stamp_to_ns(c.clock) * 1e-9, time.monotonic())
+                    # anchored at the clock's publication (DDS source time stamp, same host),
+                    # not at the take: the loop sleeps until its next set, release or hold step
+                    ref = (M.stamp_to_ns(c.clock) * 1e-9, c.sample_info.source_timestamp * 1e-9)
                 if ref is None:
                     sub.wait(0.01)
                     continue
-                now = ref[0] + time.monotonic() - ref[1]
+                now = ref[0] + time.time_ns() * 1e-9 - ref[1]
                 for m in msgs:
                     core.on_pdc(m, now)
                 nxt = core.link.next_release_s()
@@ -114,7 +118,7 @@ def main(argv: list[str] | None = None) -> int:
                         timeout = min(timeout, nxt - now)
                     if last_step is not None:
                         timeout = min(timeout, last_step + 1.5 * period - now)
-                sub.wait(max(0.0, timeout))
+                waiter.wait(max(0.0, timeout))
         res = {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
         res["loop_cpu_s"] = time.process_time() - cpu0
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0

@@ -120,3 +120,45 @@ def test_bounds_are_checked_like_cyclonedds():
         M.to_cdr(msg)
     with pytest.raises(ValueError):
         M.encoder(desc)(msg)
+
+
+# --------------------------------------------------------------------------------------------
+# MCAP Message records written in batches (the recorder's fast path)
+# --------------------------------------------------------------------------------------------
+def test_recorder_batches_write_the_same_file_as_mcap_writer(tmp_path, monkeypatch):
+    from wadc_ros import _recorder as R
+
+    rng = random.Random(5)
+    frames = [M.to_cdr(_random_message(rng, "wadc_interfaces/msg/PhasorFrame")) for _ in range(40)]
+    cmds = [M.to_cdr(_random_message(rng, "wadc_interfaces/msg/ExciterCommand")) for _ in range(9)]
+    monkeypatch.setattr(R, "software_versions", lambda: {"wadc": "test"})
+
+    def record(path, fast: bool) -> bytes:
+        rec = R.McapRecorder(path, {"scenario": {"name": "x"}}, chunk_size=4096)
+        rec._fast = fast and rec._fast
+        t = 1_700_000_000_000_000_000
+        for k in range(0, 40, 7):
+            rec.write_batch(
+                "/wadc/pmu/pmu1",
+                "wadc_interfaces/PhasorFrame",
+                [(d, t + i) for i, d in enumerate(frames[k : k + 7])],
+                t + k,
+            )
+            rec.write_batch(
+                "/wadc/controller/command",
+                "wadc_interfaces/msg/ExciterCommand",
+                [(d, t - 1) for d in cmds[k // 7 : k // 7 + 2]],
+                t + k + 1,
+            )
+        rec.close()
+        return path.read_bytes()
+
+    probe = R.McapRecorder(tmp_path / "probe.mcap")
+    assert probe._fast, "the fast path is not available with this mcap version"
+    probe.close()
+    fast = record(tmp_path / "fast.mcap", True)
+    slow = record(tmp_path / "slow.mcap", False)
+    assert fast == slow
+    rec = R.read_recording(tmp_path / "fast.mcap")
+    assert [m.data for m in rec.on_topic("/wadc/pmu/pmu1")] == frames
+    assert rec.statistics.message_count == len(rec.messages)
