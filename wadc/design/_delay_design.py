@@ -12,9 +12,7 @@ design plant (after :func:`~wadc.design._plant.remove_marginal_modes`) gets the 
 measured outputs (or its control inputs) by :func:`wadc.design._delay.with_delay`; the
 regulated outputs (``dw_coi_*``) stay undelayed, since they are performance variables, not
 signals the controller sees. Reduction, weights, synthesis and verification then run as for
-any design. The hook is a scoped replacement of the pipeline's ``remove_marginal_modes`` for
-the duration of the call (the pipeline module is not edited); a lock makes concurrent calls in
-one process safe.
+any design. The delay enters through ``run_design``'s ``plant_transform`` argument.
 
 The controller file's metadata gains ``design_delay`` (``delay_s``, ``order``, ``on``,
 ``channels``) and the verification on the full linear model with the same Pade delay
@@ -23,10 +21,8 @@ The controller file's metadata gains ``design_delay`` (``delay_s``, ``order``, `
 
 from __future__ import annotations
 
-import threading
 import tomllib
-from collections.abc import Mapping
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,14 +30,11 @@ from typing import Any
 import control
 import numpy as np
 
-from . import _pipeline
 from ._controller_file import read_controller, write_controller
 from ._delay import with_delay
 from ._pipeline import DesignError, DesignResult, DesignSpec, design_from_dict, run_design
 
 __all__ = ["DelaySpec", "delay_from_dict", "load_delay_design", "run_delay_design"]
-
-_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -124,13 +117,12 @@ def _regulated_labels(spec: DesignSpec, labels: list[str]) -> set[str]:
     return set(reg)
 
 
-@contextmanager
-def _delayed_plant(spec: DesignSpec, dly: DelaySpec, record: dict[str, Any]):
-    """Replace the pipeline's ``remove_marginal_modes`` by one that appends the delay."""
-    original = _pipeline.remove_marginal_modes
+def _delay_transform(
+    spec: DesignSpec, dly: DelaySpec, record: dict[str, Any]
+) -> Callable[[control.StateSpace], control.StateSpace]:
+    """The pipeline's ``plant_transform``: the delay on the measurements (or the commands)."""
 
-    def patched(sys: control.StateSpace, *args: Any, **kwargs: Any):
-        stable, removed = original(sys, *args, **kwargs)
+    def transform(stable: control.StateSpace) -> control.StateSpace:
         if dly.on == "outputs":
             regulated = _regulated_labels(spec, list(stable.output_labels))
             channels = [n for n in stable.output_labels if n not in regulated]
@@ -140,14 +132,9 @@ def _delayed_plant(spec: DesignSpec, dly: DelaySpec, record: dict[str, Any]):
         record["plant_states_without_delay"] = int(stable.nstates)
         delayed = with_delay(stable, dly.delay_s, on=dly.on, channels=channels, order=dly.order)
         record["plant_states_with_delay"] = int(delayed.nstates)
-        return delayed, removed
+        return delayed
 
-    with _LOCK:
-        _pipeline.remove_marginal_modes = patched
-        try:
-            yield
-        finally:
-            _pipeline.remove_marginal_modes = original
+    return transform
 
 
 def delayed_interarea_damping(res: DesignResult, dly: DelaySpec) -> list[dict[str, float]]:
@@ -211,13 +198,14 @@ def run_delay_design(
         ``interarea_damping_with_delay``.
     """
     record: dict[str, Any] = {}
-    if dly.delay_s > 0:
-        with _delayed_plant(spec, dly, record):
-            res = run_design(
-                spec, out_dir, controller_path=controller_path, plots=plots, quiet=quiet
-            )
-    else:
-        res = run_design(spec, out_dir, controller_path=controller_path, plots=plots, quiet=quiet)
+    res = run_design(
+        spec,
+        out_dir,
+        controller_path=controller_path,
+        plots=plots,
+        quiet=quiet,
+        plant_transform=_delay_transform(spec, dly, record) if dly.delay_s > 0 else None,
+    )
     if res.controller_path is not None:
         cspec = read_controller(res.controller_path)
         cspec.metadata["design_delay"] = {**dly.to_dict(), **record, "pade": True}

@@ -18,7 +18,7 @@ import math
 import time
 import tomllib
 import warnings
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -342,6 +342,7 @@ def run_design(
     controller_path: str | None = None,
     plots: bool = True,
     quiet: bool = False,
+    plant_transform: Callable[[control.StateSpace], control.StateSpace] | None = None,
 ) -> DesignResult:
     """Run the whole pipeline and write its products.
 
@@ -358,6 +359,10 @@ def run_design(
         Write the PNG figures.
     quiet : bool
         No progress messages.
+    plant_transform : callable, optional
+        Applied to the design plant (measured and regulated outputs, actuator inputs) after the
+        marginal modes are removed and before reduction: for example a communication delay on the
+        measurements (:mod:`wadc.design._delay_design`). Must keep the labels.
 
     Returns
     -------
@@ -498,6 +503,8 @@ def run_design(
         Gs, removed = remove_marginal_modes(G)
     except DesignPlantError as exc:
         raise DesignError(str(exc)) from exc
+    if plant_transform is not None:
+        Gs = plant_transform(Gs)
     red_cfg = spec.reduction
     plant_order = int(red_cfg.get("plant_order", 12))
     keep = [m.eigenvalue for m in inter] if red_cfg.get("keep_interarea", True) else []
