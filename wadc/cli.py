@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "wadc.design._cli",
     "wadc_ros._cli",
     "wadc_ros._cli_security",
+    "wadc_ros._cli_attacks",
     "wadc.study._cli",
     "wadc.study._cli_comm",
     "wadc._cli_demo",

@@ -21,8 +21,19 @@ def _run(args: argparse.Namespace) -> int:
         controller_file=controller,
         clock=args.clock or "",
         workdir=args.workdir,
+        secure=args.secure,
+        secure_python=args.secure_python,
     )
     print(format_summary(res.summary))
+    d = res.summary.get("defence", {})
+    if d.get("enabled") or d.get("rejected_total"):
+        print(
+            f"  defences: {d['rejected_total']} rejected; commands {d['commands']}, "
+            f"frames {d['frames']}"
+        )
+    if "attack" in res.summary:
+        a = res.summary["attack"]
+        print(f"  attack {a['attack']['kind']}: published {a['published']}")
     if args.record:
         print(f"  recording: {args.record}")
     if args.summary_json:
@@ -70,6 +81,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--clock", choices=("lockstep", "realtime"), help="override the clock mode")
     p.add_argument("--summary-json", metavar="FILE", help="also write the summary as JSON")
     p.add_argument("--workdir", help="keep node results and logs in this directory")
+    p.add_argument(
+        "--secure",
+        metavar="KEYSTORE_DIR",
+        help="DDS Security: every node joins with its enclave of this keystore "
+        "(wadc keystore create); the nodes run under the secured interpreter",
+    )
+    p.add_argument(
+        "--secure-python",
+        metavar="PYTHON",
+        help="secured interpreter (default .venv-secure/bin/python next to the repository)",
+    )
     p.set_defaults(func=_run)
 
     r = subparsers.add_parser(

@@ -21,9 +21,30 @@ from wadc.grid._network import branch_admittances
 
 from . import _msgs as M
 from ._channel import Link, LinkConfig, NormalJitter, UniformJitter
+from ._defence import CommandGuard, CommandGuardConfig, RejectionLog
 from ._scenario import Scenario
 
-__all__ = ["GridSimCore", "min_delay_s", "steps_ahead"]
+__all__ = ["GridSimCore", "command_guard_config", "min_delay_s", "steps_ahead"]
+
+
+def command_guard_config(
+    scenario: Scenario,
+    source: str | None = None,
+    generators: tuple[str, ...] | None = None,
+) -> CommandGuardConfig:
+    """The CommandGuard settings of a scenario's ``[defence.commands]`` table.
+
+    Unset ``allowed_sources``, ``allowed_generators`` and ``max_abs_pu`` default to the
+    controller's name (``source``), its ``generators`` and ``grid.modulation_limit``.
+    """
+    d = dict(scenario.defence.commands)
+    if source is not None:
+        d.setdefault("allowed_sources", [source])
+    if generators:
+        d.setdefault("allowed_generators", list(generators))
+    d.setdefault("max_abs_pu", scenario.grid.modulation_limit * (1 + 1e-9))
+    return CommandGuardConfig.from_dict(d)
+
 
 _EPS = 1e-9
 
@@ -110,6 +131,12 @@ class GridSimCore:
         self.allowed = tuple(allowed_generators) if allowed_generators else self.gens
         self.expected_source = expected_source
         self.rejected: Counter[str] = Counter()
+        #: rejections of the application-level guard (``[defence]``), by reason
+        self.defence_log = RejectionLog()
+        self.guard: CommandGuard | None = None
+        if scenario.defence.command_guard:
+            cfg = command_guard_config(scenario, expected_source, allowed_generators)
+            self.guard = CommandGuard(cfg, self.defence_log, name="commands")
         self.received = 0
         self.applied = 0
         self.max_seq = -1  #: highest command seq received (lockstep handshake)
@@ -270,11 +297,19 @@ class GridSimCore:
         -------
         str
             ``"accepted"`` or the rejection reason (``unexpected_source``, ``malformed``,
-            ``unknown_generator``, ``nan``, ``out_of_range``); rejected commands are counted and
-            never applied.
+            ``unknown_generator``, ``nan``, ``out_of_range``, or with ``[defence]`` enabled one
+            of :class:`wadc_ros._defence.Reason`, checked first against the receiver's clock:
+            ``now_s`` in realtime, the simulation time :attr:`t` in lockstep); rejected
+            commands are counted and never applied.
         """
         self.received += 1
-        reason = self._check(msg)
+        reason = None
+        if self.guard is not None:
+            verdict = self.guard.check(msg, self.t if now_s is None else float(now_s))
+            if not verdict:
+                reason = str(verdict.reason)
+        if reason is None:
+            reason = self._check(msg)
         if reason is not None:
             self.rejected[reason] += 1
             return reason
@@ -350,6 +385,19 @@ class GridSimCore:
             "commands_received": self.received,
             "commands_applied": self.applied,
             "commands_rejected": dict(self.rejected),
+            "defence": {
+                "enabled": self.guard is not None,
+                "rejections": self.defence_log.as_dict(),
+                "recent": [
+                    {
+                        "t_s": r.time_s,
+                        "source": r.source,
+                        "reason": str(r.reason),
+                        "detail": r.detail,
+                    }
+                    for r in list(self.defence_log.recent)[-20:]
+                ],
+            },
             "link": {
                 "name": self.link_config.name,
                 "sent": self.link.stats.sent,

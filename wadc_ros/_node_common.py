@@ -28,6 +28,7 @@ __all__ = [
     "GRAPH_QOS",
     "StopFlag",
     "freeze_gc",
+    "node_security",
     "parse_parameters",
     "pmu_topic",
     "wait_matched",
@@ -207,3 +208,15 @@ def or_exit(node_name: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
         return fn(*args, **kwargs)
     except (ValueError, OSError) as exc:
         raise SystemExit(f"{node_name}: error: {exc}") from None
+
+
+def node_security(node: str, keystore: str) -> Any:
+    """The DDS Security settings of a node: enclave ``/wadc/<node>`` of ``keystore``, or None.
+
+    Needs the secured stack (``.venv-secure``) when ``keystore`` is not empty.
+    """
+    if not keystore:
+        return None
+    from ._security import SecurityConfig
+
+    return SecurityConfig(keystore, f"{NAMESPACE}/{node}")

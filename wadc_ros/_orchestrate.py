@@ -31,7 +31,97 @@ from ._summary import summarize
 from ._transport import LOOPBACK_CONFIG, Participant, QosProfile, resolve_topic_name
 from ._wadc_node import WadcCore
 
-__all__ = ["RunResult", "graph_topics", "run_in_process", "run_scenario"]
+__all__ = [
+    "NodeProcesses",
+    "RunResult",
+    "defence_summary",
+    "find_secure_python",
+    "graph_topics",
+    "run_in_process",
+    "run_scenario",
+]
+
+REPO = Path(__file__).resolve().parents[1]
+ENCLAVE = {
+    "grid_sim": "/wadc/grid_sim",
+    "pmu": "/wadc/pmu",
+    "controller": "/wadc/controller",
+    "attack": "/wadc/controller",
+}
+"""Enclave of each node in a secured run (the injector holds the controller's credentials)."""
+
+
+def defence_summary(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """Rejections of the application-level guards of a run, for the summary.
+
+    Returns
+    -------
+    dict
+        ``{"enabled": bool, "commands": {reason: n, "accepted": n}, "frames": {...},
+        "rejected_total": n, "recent": [...]}``.
+    """
+    g = results.get("grid_sim", {}).get("defence", {})
+    c = results.get("controller", {}).get("defence", {})
+    cmd = g.get("rejections", {}).get("commands", {})
+    frm = c.get("rejections", {}).get("frames", {})
+    total = sum(n for k, n in cmd.items() if k != "accepted")
+    total += sum(n for k, n in frm.items() if k != "accepted")
+    return {
+        "enabled": bool(g.get("enabled") or c.get("enabled")),
+        "commands": cmd,
+        "frames": frm,
+        "rejected_total": total,
+        "recent": (g.get("recent", []) + c.get("recent", []))[-20:],
+    }
+
+
+def find_secure_python(explicit: str | os.PathLike[str] | None = None) -> Path:
+    """The secured interpreter: ``explicit``, else ``.venv-secure/bin/python`` next to the repo.
+
+    Raises
+    ------
+    FileNotFoundError
+        If it does not exist.
+    """
+    cand = Path(explicit) if explicit else REPO / ".venv-secure" / "bin" / "python"
+    if not cand.exists():
+        msg = (
+            f"secured interpreter {cand} not found: run scripts/install-secure-dds.sh or pass "
+            "--secure-python"
+        )
+        raise FileNotFoundError(msg)
+    return cand
+
+
+class NodeProcesses(dict):
+    """The node processes of a run (``name -> Popen``), as passed to ``on_started``.
+
+    :meth:`restart` starts a node again with its original command line (tests use it to
+    restart the controller mid-run); the run stops the restarted process at the end.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.commands: dict[str, list[str]] = {}
+        self.env: dict[str, str] = {}
+        self.logs: dict[str, Any] = {}
+        self.restarts: dict[str, list[float]] = {}
+
+    def start(self, name: str, cmd: list[str], log: Any) -> subprocess.Popen:
+        """Start node ``name`` with command ``cmd``, output to the open file ``log``."""
+        self.commands[name] = cmd
+        self.logs[name] = log
+        self[name] = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=self.env)
+        return self[name]
+
+    def restart(self, name: str) -> subprocess.Popen:
+        """Kill node ``name`` (SIGKILL) if it still runs and start it again."""
+        old = self[name]
+        if old.poll() is None:
+            old.kill()
+        old.wait(10)
+        self.restarts.setdefault(name, []).append(time.monotonic())
+        return self.start(name, self.commands[name], self.logs[name])
 
 
 @dataclass
@@ -73,6 +163,9 @@ def run_in_process(
     )
     pmu = PmuPdcCore(scenario)
     ctl = WadcCore(scenario, controller) if controller is not None else None
+    if scenario.attack is not None:
+        msg = f"{scenario.source}: attack scenarios need the node graph (run_scenario)"
+        raise ValueError(msg)
     P = scenario.period_s
     while True:
         raw = grid.raw_message()
@@ -92,7 +185,9 @@ def run_in_process(
     res["pmu"] = pmu.result()
     if ctl is not None:
         res["controller"] = ctl.result()
-    return RunResult(res, summarize(res, scenario))
+    summary = summarize(res, scenario)
+    summary["defence"] = defence_summary(res)
+    return RunResult(res, summary)
 
 
 def graph_topics(
@@ -164,8 +259,8 @@ class _Recorder:
         self.rec.close()
 
 
-def _node_cmd(module: str, params: dict[str, Any]) -> list[str]:
-    cmd = [sys.executable, "-m", f"wadc_ros.{module}", "--ros-args"]
+def _node_cmd(module: str, params: dict[str, Any], python: str | None = None) -> list[str]:
+    cmd = [python or sys.executable, "-m", f"wadc_ros.{module}", "--ros-args"]
     for k, v in params.items():
         val = ("true" if v else "false") if isinstance(v, bool) else str(v)
         cmd += ["-p", f"{k}:={val}"]
@@ -192,8 +287,13 @@ def run_scenario(
     workdir: str | os.PathLike[str] | None = None,
     on_started: Any = None,
     pmu_qos: str = "sensor_data",
+    secure: str | os.PathLike[str] | None = None,
+    secure_python: str | os.PathLike[str] | None = None,
 ) -> RunResult:
     """Run a scenario as three node processes over DDS (loopback only) and summarise it.
+
+    A scenario with an ``[attack]`` table gets a fourth process, the injector
+    (``wadc_ros.attack_node``).
 
     Parameters
     ----------
@@ -212,10 +312,16 @@ def run_scenario(
     workdir : path-like, optional
         Directory for node results and logs (default: a temporary directory).
     on_started : callable, optional
-        Called as ``on_started(procs)`` with ``{"grid_sim": Popen, ...}`` once all run (tests
-        use it to kill a node).
+        Called as ``on_started(procs)`` with a :class:`NodeProcesses` (``{"grid_sim": Popen,
+        ...}``) once all run (tests use it to kill or restart a node).
     pmu_qos : {"sensor_data", "reliable"}
         QoS of the per-PMU topics.
+    secure : path-like, optional
+        DDS Security keystore (``wadc keystore create``): every node joins with its enclave's
+        credentials and runs under the secured interpreter. Recording is not available in a
+        secured run (the recorder runs in this process, which has no DDS Security).
+    secure_python : path-like, optional
+        The secured interpreter (default ``.venv-secure/bin/python`` next to the repository).
 
     Returns
     -------
@@ -227,6 +333,18 @@ def run_scenario(
     model = load_controller_file(cfile, expected_case=sc.case) if cfile else None
     mode = clock or sc.clock
     dom = int(domain_id) if domain_id is not None else 1 + os.getpid() % 200
+    python = None
+    if secure is not None:
+        if record:
+            msg = "recording a secured run is not supported (the recorder has no DDS Security)"
+            raise ValueError(msg)
+        from ._security import Keystore
+
+        ks = Keystore(Path(secure).resolve())
+        if not ks.is_valid():
+            msg = f"{secure}: not a valid keystore (wadc keystore create {secure})"
+            raise ValueError(msg)
+        python = str(find_secure_python(secure_python))
     tmp = None
     if workdir is None:
         tmp = tempfile.TemporaryDirectory(prefix="wadc_run_")
@@ -255,6 +373,9 @@ def run_scenario(
             },
         ),
     }
+    if sc.attack is not None:
+        specs["attack"] = ("attack_node", {"scenario": base["scenario"], "domain_id": dom})
+        specs["attack"][1]["controller_file"] = cf if cfile else ""
     if model:
         specs["controller"] = (
             "controller_node",
@@ -266,7 +387,8 @@ def run_scenario(
             },
         )
     node = recorder = None
-    procs: dict[str, subprocess.Popen] = {}
+    procs = NodeProcesses()
+    procs.env = env
     logs: dict[str, Path] = {}
     files = []
     try:
@@ -291,17 +413,19 @@ def run_scenario(
                 meta,
                 att,
             )
-        for name in ("controller", "pmu", "grid_sim"):
+        for name in ("attack", "controller", "pmu", "grid_sim"):
             if name not in specs:
                 continue
             module, params = specs[name]
             params["result_file"] = str(wd / f"{name}.json")
+            if secure is not None:
+                params["keystore"] = str(Path(secure).resolve())
+                if name == "attack":
+                    params["enclave"] = ENCLAVE[name]
             logs[name] = wd / f"{name}.log"
             fh = open(logs[name], "w")  # noqa: SIM115 - closed in finally
             files.append(fh)
-            procs[name] = subprocess.Popen(
-                _node_cmd(module, params), stdout=fh, stderr=subprocess.STDOUT, env=env
-            )
+            procs.start(name, _node_cmd(module, params, python), fh)
         if on_started is not None:
             on_started(procs)
         try:
@@ -310,7 +434,7 @@ def run_scenario(
             procs["grid_sim"].kill()
         time.sleep(0.3 if mode == "realtime" else 0.1)
     finally:
-        for name in ("controller", "pmu", "grid_sim"):
+        for name in ("attack", "controller", "pmu", "grid_sim"):
             if name in procs:
                 _stop(procs[name])
         for fh in files:
@@ -330,7 +454,13 @@ def run_scenario(
     if "grid_sim" not in results:
         text = logs["grid_sim"].read_text()[-3000:] if logs.get("grid_sim") else ""
         raise RuntimeError(f"grid_sim did not finish (exit {rcs.get('grid_sim')}):\n{text}")
-    out = RunResult(results, summarize(results, sc), Path(record) if record else None, logs, rcs)
+    summary = summarize(results, sc)
+    summary["defence"] = defence_summary(results)
+    if "attack" in results:
+        summary["attack"] = results["attack"]
+    if procs.restarts:
+        summary["restarts"] = {n: len(v) for n, v in procs.restarts.items()}
+    out = RunResult(results, summary, Path(record) if record else None, logs, rcs)
     if tmp is not None:
         out.logs = {}
         tmp.cleanup()

@@ -24,6 +24,7 @@ __all__ = [
     "CLOCK_MODES",
     "LINK_NAMES",
     "ControllerSpec",
+    "DefenceSpec",
     "GridSpec",
     "PdcSpec",
     "PmuSpec",
@@ -112,6 +113,70 @@ class GridSpec:
 
 
 @dataclass(frozen=True)
+class DefenceSpec:
+    """Application-level defences (``[defence]``, see ``docs/security.md``).
+
+    Attributes
+    ----------
+    enabled : bool
+        Master switch (default False: the nodes run without the guards).
+    commands : dict
+        ``[defence.commands]``: :class:`wadc_ros._defence.CommandGuardConfig` fields. Unset
+        ``allowed_sources``, ``allowed_generators`` and ``max_abs_pu`` default to the controller's
+        name, its generators and ``grid.modulation_limit``.
+    frames : dict
+        ``[defence.frames]``: :class:`wadc_ros._defence.FrameGuardConfig` fields (checked by the
+        controller on every frame of the aligned sets). Unset ``allowed_pmus`` defaults to the
+        scenario's PMU ids.
+    commands_enabled, frames_enabled : bool
+        Per-guard switches (``[defence.commands] enabled``, ``[defence.frames] enabled``;
+        default True when ``enabled``).
+    """
+
+    enabled: bool = False
+    commands: dict[str, Any] = field(default_factory=dict)
+    frames: dict[str, Any] = field(default_factory=dict)
+    commands_enabled: bool = True
+    frames_enabled: bool = True
+
+    @property
+    def command_guard(self) -> bool:
+        """True if the grid checks commands with a CommandGuard."""
+        return self.enabled and self.commands_enabled
+
+    @property
+    def frame_guard(self) -> bool:
+        """True if the controller checks PMU frames with a FrameGuard."""
+        return self.enabled and self.frames_enabled
+
+
+def _defence(src: str, d: Mapping[str, Any]) -> DefenceSpec:
+    from ._defence import CommandGuardConfig, FrameGuardConfig
+
+    t = _table(src, d, "defence")
+    _keys(src, "defence.", t, {"enabled", "commands", "frames"})
+    enabled = t.get("enabled", False)
+    if not isinstance(enabled, bool):
+        raise _err(src, "defence.enabled", enabled, "must be true or false")
+    out: dict[str, Any] = {"enabled": enabled}
+    for name, cls in (("commands", CommandGuardConfig), ("frames", FrameGuardConfig)):
+        sub = t.get(name, {})
+        if not isinstance(sub, Mapping):
+            raise _err(src, f"defence.{name}", sub, "must be a table")
+        sub = dict(sub)
+        on = sub.pop("enabled", True)
+        if not isinstance(on, bool):
+            raise _err(src, f"defence.{name}.enabled", on, "must be true or false")
+        try:
+            cls.from_dict(sub)
+        except ValueError as exc:
+            raise ScenarioError(f"{src}: {exc}") from None
+        out[name] = sub
+        out[f"{name}_enabled"] = on
+    return DefenceSpec(**out)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A validated scenario.
 
@@ -141,6 +206,11 @@ class Scenario:
         File name (or ``"<dict>"``) used in messages.
     text : str
         The scenario file text (for recordings).
+    defence : DefenceSpec
+        ``[defence]``: the application-level guards (off by default).
+    attack : dict or None
+        ``[attack]``: an attack for the injector node (``wadc_ros._attack``), validated by
+        :func:`wadc_ros._attack.attack_from_dict`; None without one.
     """
 
     name: str
@@ -159,6 +229,8 @@ class Scenario:
     source: str = "<dict>"
     text: str = ""
     raw: dict[str, Any] = field(default_factory=dict, repr=False)
+    defence: DefenceSpec = field(default_factory=DefenceSpec)
+    attack: dict[str, Any] | None = None
 
     @property
     def reporting_rate(self) -> int:
@@ -297,7 +369,18 @@ def scenario_from_dict(
         src,
         "",
         d,
-        {"scenario", "operating_point", "events", "pmus", "pdc", "links", "controller", "grid"},
+        {
+            "scenario",
+            "operating_point",
+            "events",
+            "pmus",
+            "pdc",
+            "links",
+            "controller",
+            "grid",
+            "defence",
+            "attack",
+        },
     )
     op = d.get("operating_point", {})
     if not isinstance(op, Mapping):
@@ -405,6 +488,16 @@ def scenario_from_dict(
         ),
         monitor=tuple(monitor),
     )
+    defence = _defence(src, d)
+    attack = None
+    if "attack" in d:
+        from ._attack import attack_from_dict
+
+        try:
+            attack_from_dict(d["attack"])
+            attack = dict(d["attack"])
+        except ValueError as exc:
+            raise ScenarioError(f"{src}: {exc}") from None
     return Scenario(
         name=name,
         case=case,
@@ -421,6 +514,8 @@ def scenario_from_dict(
         operating_point=dict(op),
         source=src,
         raw=dict(d),
+        defence=defence,
+        attack=attack,
     )
 
 

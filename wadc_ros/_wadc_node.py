@@ -19,11 +19,23 @@ import numpy as np
 
 from . import _msgs as M
 from ._controller import ControllerModel, DiscreteController, LatencyRecorder
+from ._defence import FrameGuard, FrameGuardConfig, RejectionLog
 from ._grid_sim import min_delay_s, steps_ahead
 from ._pmu_pdc_node import LATE_FRAME_ID, STEP_FRAME_ID
 from ._scenario import Scenario
 
-__all__ = ["WadcCore", "pdc_signals"]
+__all__ = ["WadcCore", "frame_guard_config", "pdc_signals"]
+
+
+def frame_guard_config(scenario: Scenario) -> FrameGuardConfig:
+    """The FrameGuard settings of a scenario's ``[defence.frames]`` table.
+
+    Unset ``allowed_pmus`` defaults to the scenario's PMU ids.
+    """
+    d = dict(scenario.defence.frames)
+    d.setdefault("allowed_pmus", list(scenario.pmu_ids))
+    return FrameGuardConfig.from_dict(d)
+
 
 _STAT_ERROR = 0xC000
 _Q_INVALID = 128
@@ -101,6 +113,11 @@ class WadcCore:
             measured |= {f"{q}_{ln}" for ln in p.lines for q in ("P", "Q", "I")}
         #: controller inputs that no PMU of the scenario measures (the controller cannot run)
         self.unmeasured = [s for s in model.input_signals if s not in measured]
+        #: rejections of the application-level frame guard (``[defence]``), by reason
+        self.defence_log = RejectionLog()
+        self.guard: FrameGuard | None = None
+        if scenario.defence.frame_guard:
+            self.guard = FrameGuard(frame_guard_config(scenario), self.defence_log, name="frames")
 
     def on_pdc(self, msg: Any, now_s: float) -> str:
         """Take one ``PdcFrame``.
@@ -115,8 +132,10 @@ class WadcCore:
         Returns
         -------
         str
-            ``"marker"``, ``"late"`` (ignored), ``"empty"`` (no usable frame, ignored) or
-            ``"sent"`` (on the link).
+            ``"marker"``, ``"late"`` (ignored), ``"empty"`` (no usable frame, ignored),
+            ``"rejected"`` (with ``[defence]`` enabled: a frame of the set failed the
+            :class:`~wadc_ros._defence.FrameGuard`, checked against ``now_s``; the whole set
+            is ignored) or ``"sent"`` (on the link).
         """
         fid = msg.header.frame_id
         if fid == STEP_FRAME_ID:
@@ -125,6 +144,13 @@ class WadcCore:
         if fid == LATE_FRAME_ID:
             self.ignored["late"] += 1
             return "late"
+        if self.guard is not None:
+            ok = True
+            for f in msg.frames:  # every frame is checked (and counted), even after a failure
+                ok = bool(self.guard.check(f, float(now_s))) and ok
+            if not ok:
+                self.ignored["defence"] += 1
+                return "rejected"
         sig = pdc_signals(msg)
         if not sig:
             self.ignored["empty"] += 1
@@ -220,6 +246,19 @@ class WadcCore:
             "unmeasured_inputs": self.unmeasured,
             "sets_skipped": self.sets_skipped,
             "ignored": dict(self.ignored),
+            "defence": {
+                "enabled": self.guard is not None,
+                "rejections": self.defence_log.as_dict(),
+                "recent": [
+                    {
+                        "t_s": r.time_s,
+                        "source": r.source,
+                        "reason": str(r.reason),
+                        "detail": r.detail,
+                    }
+                    for r in list(self.defence_log.recent)[-20:]
+                ],
+            },
             "link": {
                 "name": self.link_config.name,
                 "sent": self.link.stats.sent,

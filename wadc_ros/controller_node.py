@@ -20,6 +20,7 @@ from ._node_common import (
     StopFlag,
     freeze_gc,
     log,
+    node_security,
     or_exit,
     parse_parameters,
     wait_matched,
@@ -40,6 +41,7 @@ PARAMETERS = {
     "expect_recorder": False,  # also wait for one reader of the status topic
     "start_timeout_s": 60.0,  # wall-clock limit for the start handshake
     "result_file": "",  # JSON with counters and latencies, written at the end
+    "keystore": "",  # DDS Security keystore: join with enclave /wadc/<node> ("" = plain)
 }
 
 
@@ -56,7 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     if core.unmeasured:
         log(NODE, f"controller inputs not measured by any PMU: {core.unmeasured}")
     stop = StopFlag()
-    node = Participant(p["domain_id"], NODE, namespace=NAMESPACE)
+    node = Participant(
+        p["domain_id"], NODE, namespace=NAMESPACE, security=node_security(NODE, p["keystore"])
+    )
     try:
         pub_cmd = node.create_publisher(TOPICS["command"], M.ExciterCommand, GRAPH_QOS)
         pub_st = node.create_publisher(TOPICS["status"], M.ControllerStatus, RELIABLE_DEFAULT)

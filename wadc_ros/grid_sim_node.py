@@ -20,6 +20,7 @@ from ._node_common import (
     StopFlag,
     freeze_gc,
     log,
+    node_security,
     or_exit,
     parse_parameters,
     wait_matched,
@@ -38,6 +39,7 @@ PARAMETERS = {
     "start_timeout_s": 60.0,  # wall-clock limit for the start handshake
     "deadline_s": 2.0,  # lockstep: wall-clock wait for a command before going on without it
     "result_file": "",  # JSON with traces and counters, written at the end
+    "keystore": "",  # DDS Security keystore: join with enclave /wadc/<node> ("" = plain)
 }
 
 
@@ -54,7 +56,9 @@ def main(argv: list[str] | None = None) -> int:
         expected_source=model.name if model else None,
     )
     stop = StopFlag()
-    node = Participant(p["domain_id"], NODE, namespace=NAMESPACE)
+    node = Participant(
+        p["domain_id"], NODE, namespace=NAMESPACE, security=node_security(NODE, p["keystore"])
+    )
     try:
         pub_clock = node.create_publisher(TOPICS["clock"], M.Clock, CLOCK)
         pub_raw = node.create_publisher(TOPICS["raw"], M.PdcFrame, GRAPH_QOS)

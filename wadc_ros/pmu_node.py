@@ -17,6 +17,7 @@ from ._node_common import (
     StopFlag,
     freeze_gc,
     log,
+    node_security,
     or_exit,
     parse_parameters,
     pmu_topic,
@@ -37,6 +38,7 @@ PARAMETERS = {
     "pmu_qos": "sensor_data",  # QoS of the per-PMU topics: sensor_data or reliable
     "start_timeout_s": 60.0,  # wall-clock limit for the start handshake
     "result_file": "",  # JSON with counters, written at the end
+    "keystore": "",  # DDS Security keystore: join with enclave /wadc/<node> ("" = plain)
 }
 
 
@@ -48,7 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     core = PmuPdcCore(sc)
     stop = StopFlag()
     qos = RELIABLE_DEFAULT if p["pmu_qos"] == "reliable" else SENSOR_DATA
-    node = Participant(p["domain_id"], NODE, namespace=NAMESPACE)
+    node = Participant(
+        p["domain_id"], NODE, namespace=NAMESPACE, security=node_security(NODE, p["keystore"])
+    )
     try:
         pubs = {i: node.create_publisher(pmu_topic(i), M.PhasorFrame, qos) for i in sc.pmu_ids}
         pub_pdc = node.create_publisher(TOPICS["aligned"], M.PdcFrame, GRAPH_QOS)

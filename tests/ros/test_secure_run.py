@@ -1,0 +1,48 @@
+"""``wadc run --secure``: a lockstep run with every node on its enclave's credentials.
+
+The nodes run under ``.venv-secure/bin/python``; without it the test is skipped loudly (or fails
+if ``WADC_REQUIRE_SECURE_DDS=1``, as CI sets it), as in ``test_security``. Loopback only, a
+fresh domain per run.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from wadc_ros import _security as S
+from wadc_ros._orchestrate import run_scenario
+
+from .conftest import new_domain_id
+from .test_nodes_core import write_controller, write_scenario
+from .test_security import SECURE_PY, _require_secure_stack
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
+
+def test_secured_lockstep_run_damps_like_plain(tmp_path):
+    _require_secure_stack()
+    ks = S.create_keystore(tmp_path / "keys")
+    write_controller(tmp_path / "LL1.json")
+    sc = write_scenario(tmp_path / "sec.toml", tmp_path / "LL1.json", 4.0, 0.05, 0.0)
+    plain = run_scenario(sc, domain_id=new_domain_id())
+    sec = run_scenario(
+        sc, domain_id=new_domain_id(), secure=ks.root, secure_python=SECURE_PY, workdir=tmp_path
+    )
+    assert all(rc == 0 for rc in sec.returncodes.values()), sec.returncodes
+    for name in ("grid_sim", "pmu", "controller"):
+        log = (tmp_path / f"{name}.log").read_text()
+        assert "error" not in log.lower(), log[-2000:]
+    a, b = plain.results["grid_sim"], sec.results["grid_sim"]
+    print(f"plain {plain.summary['oscillation']} secured {sec.summary['oscillation']}")
+    assert b["commands_applied"] > 0.9 * len(b["t"])
+    assert a["p"] == b["p"] and a["modulation"] == b["modulation"]  # lockstep: bit for bit
+    assert sec.summary["oscillation"]["damping"] == pytest.approx(
+        plain.summary["oscillation"]["damping"]
+    )
+
+
+def test_secure_refuses_recording(tmp_path):
+    ks = S.create_keystore(tmp_path / "keys")
+    sc = write_scenario(tmp_path / "x.toml", None, 1.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="recording a secured run"):
+        run_scenario(sc, record=tmp_path / "r.mcap", secure=ks.root)
