@@ -272,3 +272,63 @@ def test_partition_checks():
         hinfmix(P, 2, 1, 1, 1)
     with pytest.raises(ValueError, match="gamma_max"):
         hinfmix(P, 1, 1, 1, 1, objective=(0.0, 1.0))
+
+
+# ---------------------------------------------------------------------------------------------
+# Bad scaling and solver failures
+
+
+def badly_scaled(P: control.StateSpace) -> control.StateSpace:
+    """``P`` with the control input column of B scaled by 1e-5, the measurement row of C by 1e3
+    and the states by a similarity spanning six decades (the units of the 39-bus plants)."""
+    A, B, C, D = (np.array(m, float) for m in (P.A, P.B, P.C, P.D))
+    B[:, -1] *= 1e-5
+    D[:, -1] *= 1e-5
+    C[-1, :] *= 1e3
+    D[-1, :] *= 1e3
+    t = np.logspace(-3, 3, A.shape[0])
+    return control.ss(A * t[None, :] / t[:, None], B / t[:, None], C * t[None, :], D)
+
+
+def test_badly_scaled_plant_is_solved_and_verified():
+    P = mixed_plant(0)
+    Pb = badly_scaled(P)
+    res = hinfmix(Pb, 1, 1, 1, 1, regions=REGIONS, objective=(1.0, 1.0))
+    assert res.verified, res.checks
+    cl = Pb.lft(res.controller, nu=1, ny=1)
+    poles = np.linalg.eigvals(cl.A)
+    for reg in REGIONS:
+        assert np.all(region_contains(reg, poles)), reg.name
+    assert control.norm(cl[0, :], "inf") <= res.gamma * (1 + 1e-6)
+    assert h2_norm(cl[1, :]) <= res.nu * (1 + 1e-6)
+    # the same problem in other units: the same optimum
+    ref = hinfmix(P, 1, 1, 1, 1, regions=REGIONS, objective=(1.0, 1.0), backoff=0.0)
+    assert res.gamma_opt == pytest.approx(ref.gamma_opt, rel=0.02)
+    assert res.nu_opt == pytest.approx(ref.nu_opt, rel=0.02)
+
+
+def test_region_feasible_spec_is_not_called_infeasible(monkeypatch):
+    """A solver failure on the objective solve (simulated) with feasible regions and no hard
+    bound is a solver failure, never "infeasible"; with the two-stage solve the regions-only
+    design is returned, verified."""
+    import wadc.design._synthesis as syn
+
+    real_solve = syn._solve
+
+    def failing_objective(prob, solver, opts):
+        if prob.objective.args[0].is_constant():
+            return real_solve(prob, solver, opts)  # feasibility problems (stage 0, diagnosis)
+        return "solver_error: simulated", 0.0, 0
+
+    monkeypatch.setattr(syn, "_solve", failing_objective)
+    P = mixed_plant(0)
+    with pytest.raises(SynthesisInfeasible) as exc:
+        hinfmix(P, 1, 1, 1, 1, regions=REGIONS, two_stage=False, retry=False)
+    assert not exc.value.certified
+    assert exc.value.failing == ()
+    assert "solver failed" in str(exc.value) and "infeasible" not in str(exc.value).split("(")[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = hinfmix(P, 1, 1, 1, 1, regions=REGIONS)
+    assert res.verified and res.extra["used_stage"] == 0
+    assert res.gamma == res.hinf_achieved and res.nu == res.h2_achieved

@@ -589,8 +589,14 @@ def run_design(
                 backoff=float(sp.get("backoff", 0.01)),
             )
     except SynthesisInfeasible as exc:
-        report["infeasible"] = {"failing": list(exc.failing), "status": exc.status}
+        report["infeasible"] = {
+            "failing": list(exc.failing),
+            "status": exc.status,
+            "certified": exc.certified,
+        }
         (out / "design.json").write_text(json.dumps(report, indent=1, default=str))
+        if not exc.certified and not exc.failing:
+            raise DesignError(f"{spec.name}: synthesis failed: {exc}") from exc
         raise DesignError(
             f"{spec.name}: infeasible specification; failing constraint set(s): "
             f"{'; '.join(exc.failing)}"

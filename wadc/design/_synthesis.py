@@ -80,12 +80,24 @@ class SynthesisInfeasible(RuntimeError):
         Solver status of the full problem. Only ``"infeasible"`` is a certificate;
         ``"infeasible_inaccurate"`` or a solver error may also come from a feasible but
         numerically ill-conditioned problem (the message says so).
+    certified : bool
+        True only if the specification is known to be infeasible (a solver certificate).
+        False for a solver failure on a specification that is feasible by construction (the
+        regions alone are feasible and no hard norm bound is given): the message then says
+        "solver failed" and ``failing`` is empty.
     """
 
-    def __init__(self, message: str, failing: tuple[str, ...] = (), status: str = "") -> None:
+    def __init__(
+        self,
+        message: str,
+        failing: tuple[str, ...] = (),
+        status: str = "",
+        certified: bool | None = None,
+    ) -> None:
         super().__init__(message)
         self.failing = failing
         self.status = status
+        self.certified = status == "infeasible" if certified is None else certified
 
 
 class SynthesisVerificationWarning(UserWarning):
@@ -460,8 +472,15 @@ def _diagnose(
     nu2_max: float | None,
     solver: str,
     opts: dict,
-) -> tuple[str, ...]:
-    """Names of the smallest infeasible constraint sets (singletons, then pairs, ...)."""
+    time_budget: float = 120.0,
+) -> tuple[tuple[str, ...], bool]:
+    """Names of the smallest infeasible constraint sets (singletons, then pairs, ...).
+
+    Stops when ``time_budget`` (s) is spent (each solve is also time-limited for Clarabel);
+    returns the names found and whether the search was complete. A subset whose solve fails
+    without an infeasibility certificate is not counted as infeasible.
+    """
+    t_end = time.perf_counter() + time_budget
     groups: list[tuple[str, object]] = []
     for reg in regions:
         groups.append((f"region '{reg.name}'", reg))
@@ -485,20 +504,35 @@ def _diagnose(
         # Closed-loop stability with the same Lyapunov matrix (implied by the norm LMIs), so
         # that a region that does not exclude the right half-plane is judged with stability.
         cons += lm.lyapunov()
-        status, _, _ = _solve(cp.Problem(cp.Minimize(0), cons), solver, opts)
-        return status in _OK
+        o = dict(opts)
+        if solver.upper() == "CLARABEL":
+            o["time_limit"] = max(t_end - time.perf_counter(), 1.0)
+        status, _, _ = _solve(cp.Problem(cp.Minimize(0), cons), solver, o)
+        if status in _OK:
+            return True
+        if time.perf_counter() >= t_end:
+            return None  # time limit: unknown
+        # Clarabel often fails instead of certifying infeasibility on small infeasible LMIs:
+        # a failure counts, and is labelled as uncertified.
+        return False if status.startswith("infeasible") else status
 
-    if not feasible([]):
-        return ("closed-loop stability (the plant is not stabilizable/detectable from u, y)",)
+    if feasible([]) not in (True, None):
+        return (
+            ("closed-loop stability (the plant is not stabilizable/detectable from u, y)",),
+            True,
+        )
     for k in range(1, len(groups) + 1):
-        bad = [
-            " + ".join(name for name, _ in sub)
-            for sub in itertools.combinations(groups, k)
-            if not feasible(sub)
-        ]
+        bad = []
+        for sub in itertools.combinations(groups, k):
+            if time.perf_counter() >= t_end:
+                return tuple(bad), False
+            verdict = feasible(sub)
+            if verdict is False or isinstance(verdict, str):
+                name = " + ".join(n for n, _ in sub)
+                bad.append(name if verdict is False else f"{name} (solver failed: {verdict[:40]})")
         if bad:
-            return tuple(bad)
-    return ("all constraint sets together (common Lyapunov matrix)",)
+            return tuple(bad), True
+    return ("all constraint sets together (common Lyapunov matrix)",), True
 
 
 def hinfmix(
@@ -518,6 +552,8 @@ def hinfmix(
     scale: bool = True,
     retry: bool = True,
     warn: bool = True,
+    two_stage: bool = True,
+    diagnose_time: float = 120.0,
 ) -> SynthesisResult:
     """Mixed H2/H-infinity output feedback with regional pole placement (LMI, like ``hinfmix``).
 
@@ -556,6 +592,15 @@ def hinfmix(
         keep that design if it passes (``extra["retried_with_scale"]``).
     warn : bool, optional
         Emit :class:`SynthesisVerificationWarning` if a re-verification check fails.
+    two_stage : bool, optional
+        Solve the regions alone first (stage 0, a cheap well-conditioned problem), normalise
+        ``z_inf`` and ``z_2`` by the norms its controller achieves so that the objective is
+        O(1), then the objective (stage 1) and the back-off (stage 2). If the objective solve
+        fails and no hard bound is given, the verified stage-0 design is returned
+        (``extra["used_stage"] == 0``; its ``gamma``, ``nu`` are the achieved norms). A failed
+        back-off is retried once with five times the back-off.
+    diagnose_time : float, optional
+        Wall-clock budget (s) of the infeasibility diagnosis (subsets re-solved alone).
 
     Returns
     -------
@@ -567,7 +612,9 @@ def hinfmix(
     ------
     SynthesisInfeasible
         If the LMIs are infeasible; the message names the smallest infeasible constraint sets,
-        found by re-solving with subsets.
+        found by re-solving with subsets within ``diagnose_time``. A solver failure on a
+        specification that is feasible by construction (regions feasible, no hard bound) is
+        raised with ``certified = False`` and says "solver failed", not "infeasible".
     ValueError
         On an inconsistent partition or a forbidden feedthrough.
 
@@ -588,6 +635,8 @@ def hinfmix(
         backoff=backoff,
         solver=solver,
         solver_options=solver_options,
+        two_stage=two_stage,
+        diagnose_time=diagnose_time,
     )
     res = _hinfmix_once(plant, n_zinf, n_z2, n_y, n_u, scale=scale, **kw)
     if not res.verified and retry:
@@ -632,6 +681,8 @@ def _hinfmix_once(
     solver: str,
     solver_options: dict | None,
     scale: bool,
+    two_stage: bool = True,
+    diagnose_time: float = 120.0,
 ) -> SynthesisResult:
     """One attempt of :func:`hinfmix` with a fixed state-scaling choice."""
     p = _partition(plant, n_zinf, n_z2, n_y, n_u)
@@ -646,6 +697,11 @@ def _hinfmix_once(
     opts = dict(solver_options or {})
     if solver.upper() == "CLARABEL":
         opts.setdefault("direct_solve_method", "faer")
+        # Near the optimum I - XY turns singular and Clarabel often stalls at a relative gap of
+        # 1e-4 to 1e-3 (NumericalError); accept such a point as "optimal_inaccurate": every
+        # design is re-verified independently, and the back-off moves away from the optimum.
+        opts.setdefault("reduced_tol_gap_rel", 1e-2)
+        opts.setdefault("reduced_tol_gap_abs", 1e-2)
     if scale:
         ps, _, Tu, Ty = _scale(p)
     else:
@@ -668,7 +724,8 @@ def _hinfmix_once(
             D22=ps.D22 / cz[1],
         )
         lm = _Lmis(pz, n_zinf, n_z2)
-        cons = lm.base()
+        # [[X, I], [I, Y]] > 0 is implied by the H2 constraint [[Q, C], [C^T, P]] > 0.
+        cons = [] if n_z2 else lm.base()
         if n_zinf:
             cons += lm.hinf(None if g_bound is None else g_bound / cz[0] ** 2)
         if n_z2:
@@ -697,9 +754,50 @@ def _hinfmix_once(
         return (lm, *_solve(prob, solver, opts))
 
     extra: dict = {"used_stage": 1}
+    fix_d2 = bool(n_z2 and np.any(ps.D22 != 0.0) and np.any(ps.Dy1 != 0.0))
+    ctx = (plant, ps, Tu, Ty, n_zinf, n_z2, n_y, n_u, regions, fix_d2)
+    t_total, iters = 0.0, 0
+    cand0 = None
+    if two_stage:
+        # Stage 0: the regions alone (with closed-loop stability). A well-conditioned, cheap
+        # problem; its controller gives the order of magnitude of the achievable norms, used to
+        # normalise z so that the objective is O(1) (an optimum of gamma^2 ~ 1e3 made Clarabel
+        # stall with NumericalError on the 39-bus plants), and is the fall-back design.
+        lm0 = _Lmis(ps, n_zinf, n_z2)
+        cons0 = lm0.base() + lm0.lyapunov()
+        for reg in regions:
+            cons0 += lm0.region(reg)
+        status0, dt0, it0 = _solve(cp.Problem(cp.Minimize(0), cons0), solver, opts)
+        t_total += dt0
+        iters += it0
+        extra["stage0_status"] = status0
+        extra["stage0_time_s"] = dt0
+        if status0 not in _OK:
+            failing, complete = _diagnose(
+                ps, n_zinf, n_z2, regions, None, None, solver, opts, diagnose_time
+            )
+            raise SynthesisInfeasible(
+                f"hinfmix: the pole-placement regions alone have no solution (solver status "
+                f"{status0!r}); constraint set(s) found infeasible: {'; '.join(failing)}",
+                failing,
+                status0,
+                certified=status0 == "infeasible",
+            )
+        cand0 = _candidate(lm0, math.inf, math.inf, status0, ctx)
+        ach = (cand0["hinf_achieved"], cand0["h2_achieved"])
+        if cand0["checks"]["stable"]:
+            if n_zinf and math.isfinite(ach[0]) and ach[0] > 0:
+                cz[0] = float(ach[0])
+            if n_z2 and math.isfinite(ach[1]) and ach[1] > 0:
+                cz[1] = float(ach[1])
+            extra["z_scaling"] = tuple(cz)
+            extra["stage0_norms"] = tuple(float(v) for v in ach)
+
     # Stage 1: the optimum.
-    lm, status, t_total, iters = stage1()
-    if status not in _OK:
+    lm, status, dt1, it1 = stage1()
+    t_total += dt1
+    iters += it1
+    if status not in _OK and not two_stage:
         # A large optimum (gamma^2 of 1e6, say) can make the solver fail although the LMIs are
         # feasible: find a feasible point, normalise z by its bounds and solve again.
         lmf, consf = build(g2max, s2max)
@@ -715,8 +813,56 @@ def _hinfmix_once(
             lm, status, dt1, it1 = stage1()
             t_total += dt1
             iters += it1
+    extra["stage1_status"] = status
+    extra["stage1_time_s"] = dt1
     if status not in _OK:
-        failing = _diagnose(ps, n_zinf, n_z2, regions, g2max, s2max, solver, opts)
+        if cand0 is not None and cand0["verified"] and g2max is None and s2max is None:
+            # The objective solve failed but the regions are met: return the stage-0 design
+            # (its norms are the achieved ones; there is no LMI bound).
+            warnings.warn(
+                f"hinfmix: objective solve failed ({status}); returning the regions-only design",
+                SynthesisVerificationWarning,
+                stacklevel=3,
+            )
+            extra["used_stage"] = 0
+            extra.update(cand0.pop("extra"))
+            cand0["gamma"], cand0["nu"] = cand0["hinf_achieved"], cand0["h2_achieved"]
+            return SynthesisResult(
+                gamma_opt=math.nan,
+                nu_opt=math.nan,
+                cond_I_minus_XY_opt=cand0["cond_I_minus_XY"],
+                solve_time=t_total,
+                iterations=iters,
+                extra=extra,
+                **cand0,
+            )
+        if g2max is None and s2max is None and cand0 is None:
+            # Not solved yet (two_stage=False): are the regions alone feasible?
+            lmr = _Lmis(ps, n_zinf, n_z2)
+            consr = lmr.base() + lmr.lyapunov()
+            for reg in regions:
+                consr += lmr.region(reg)
+            o = dict(opts)
+            if solver.upper() == "CLARABEL":
+                o["time_limit"] = diagnose_time
+            statusr, dtr, itr = _solve(cp.Problem(cp.Minimize(0), consr), solver, o)
+            t_total += dtr
+            regions_ok = statusr in _OK
+        else:
+            regions_ok = cand0 is not None
+        if g2max is None and s2max is None and regions_ok:
+            # Without hard norm bounds the specification is feasible whenever the regions are
+            # (scale the Lyapunov matrix; gamma and nu grow): this is a numerical failure.
+            raise SynthesisInfeasible(
+                f"hinfmix: solver failed (status {status!r}) on a feasible specification (the "
+                "regions alone are feasible and no hard norm bound is given)",
+                (),
+                status,
+                certified=False,
+            )
+        failing, complete = _diagnose(
+            ps, n_zinf, n_z2, regions, g2max, s2max, solver, opts, diagnose_time
+        )
         certain = status == "infeasible"
         what = (
             "LMI specification infeasible"
@@ -726,20 +872,23 @@ def _hinfmix_once(
         )
         raise SynthesisInfeasible(
             f"hinfmix: {what} (solver status {status!r}); "
-            f"constraint set(s) found infeasible when re-solved alone: {'; '.join(failing)}",
+            f"constraint set(s) found infeasible when re-solved alone: {'; '.join(failing)}"
+            + ("" if complete else " (diagnosis stopped at its time limit)"),
             failing,
             status,
+            certified=certain,
         )
     g_opt, n_opt = bounds(lm)
-    fix_d2 = bool(n_z2 and np.any(ps.D22 != 0.0) and np.any(ps.Dy1 != 0.0))
-    ctx = (plant, ps, Tu, Ty, n_zinf, n_z2, n_y, n_u, regions, fix_d2)
     cand1 = _candidate(lm, g_opt, n_opt, status, ctx)
     chosen = cand1
-    extra["stage1_status"] = status
 
     # Stage 2: back off from the optimum and centre the Lyapunov matrix.
-    if backoff > 0.0:
-        f = (1.0 + backoff) ** 2
+    tries = [backoff, 5.0 * backoff] if two_stage else [backoff]
+    for bo in tries if backoff > 0.0 else []:
+        if extra.get("used_stage") == 2 or (bo != backoff and cand1["verified"]):
+            break
+        extra["backoff_used"] = bo
+        f = (1.0 + bo) ** 2
         gb = f * g_opt**2 if n_zinf else None
         sb = f * n_opt**2 if n_z2 else None
         if gb is not None and g2max is not None:
@@ -752,12 +901,18 @@ def _hinfmix_once(
         if solver.upper() == "CLARABEL":
             # A centring step: a relative gap of 1e-6 is ample (Clarabel otherwise often stalls
             # at about 1e-6 and reports "AlmostSolved").
+            # Only a feasible, well-centred point matters here, not the optimal t: a stall
+            # (which on the 39-bus plants came at a gap of 0.2 with primal residuals of 1e-7)
+            # is accepted; the design is re-verified anyway.
             opts2.setdefault("tol_gap_rel", 1e-6)
             opts2.setdefault("tol_gap_abs", 1e-6)
+            opts2["reduced_tol_gap_rel"] = max(opts2.get("reduced_tol_gap_rel", 0.0), 1.0)
+            opts2["reduced_tol_gap_abs"] = max(opts2.get("reduced_tol_gap_abs", 0.0), 1.0)
         status2, dt2, it2 = _solve(prob2, solver, opts2)
         t_total += dt2
         iters += it2
         extra["stage2_status"] = status2
+        extra["stage2_time_s"] = extra.get("stage2_time_s", 0.0) + dt2
         if status2 in _OK and lm2.X.value is not None:
             g2, n2 = bounds(lm2)
             cand2 = _candidate(lm2, g2, n2, status2, ctx)
@@ -770,6 +925,11 @@ def _hinfmix_once(
                 extra["stage2_failed_checks"] = [k for k, v in cand2["checks"].items() if not v]
         else:
             extra["stage2_failed_checks"] = [f"solver status {status2}"]
+    if not chosen["verified"] and cand0 is not None and cand0["verified"]:
+        if g2max is None and s2max is None:
+            extra["used_stage"] = 0
+            chosen = cand0
+            chosen["gamma"], chosen["nu"] = cand0["hinf_achieved"], cand0["h2_achieved"]
     extra.update(chosen.pop("extra"))
     return SynthesisResult(
         gamma_opt=g_opt,
