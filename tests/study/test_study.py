@@ -46,8 +46,10 @@ def test_small_study_report(tmp_path):
         assert osc["damping"] == pytest.approx(pred["damping"], abs=0.02), o.controller
     report = write_report(spec, outcomes, out)
     text = report.read_text()
-    assert "Table I" in text and "Table III" in text and "| g5_torque_pulse | C1 | P_16_17 |" in text
-    assert (out / "fig6_impulse_w_G5.png").exists() and (out / "g5_torque_pulse_w_G5.png").exists()
+    assert "Table I" in text and "Table III" in text
+    assert "| g5_torque_pulse | C1 | P_16_17 |" in text
+    assert (out / "fig6_impulse_w_G5.png").exists()
+    assert (out / "g5_torque_pulse_w_G5.png").exists()
     assert (out / "runs.json").exists()
 
 
