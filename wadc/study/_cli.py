@@ -23,6 +23,11 @@ def _cmd_study(args: argparse.Namespace) -> int:
     out = Path(args.out)
     outcomes = run_study(spec, out, progress=not args.quiet)
     failed = [o for o in outcomes if o.error]
+    if spec.attacks is not None and not args.no_attacks:
+        from wadc_ros._cli_attacks import run_attacks, write_tables
+
+        files = sorted(spec.attacks.glob("*.toml"), key=lambda f: (f.stem != "baseline", f.stem))
+        write_tables(run_attacks(files, out / "attacks"), out / "attacks")
     report = write_report(
         spec, outcomes, out, tables=not args.no_tables, command=" ".join(sys.argv)
     )
@@ -41,5 +46,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--runner", choices=("graph", "in-process"), help="override the study's runner")
     p.add_argument("--parallel", type=int, help="runs at a time")
     p.add_argument("--no-tables", action="store_true", help="skip the linear tables (faster)")
+    p.add_argument("--no-attacks", action="store_true", help="skip the attack scenarios")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_study)

@@ -276,6 +276,10 @@ def write_report(
     ]
     for title, path in run_figures(outcomes, out):
         md += [f"### {title}", "", f"![{title}]({path.name})", ""]
+    attacks = out / "attacks" / "attacks.md"
+    if spec.attacks is not None and attacks.is_file():
+        body = attacks.read_text().split("\n", 1)[-1]  # drop its own title
+        md += ["## Attacks: without and with the application-level defences", "", body, ""]
     md += ["## Runs", ""]
     for o in outcomes:
         md.append(

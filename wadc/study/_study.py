@@ -14,6 +14,7 @@ Format::
     parallel = 2            # runs at a time
     record = true           # one MCAP file per run (graph runner)
     design_files = ["../design/C1.toml"]   # for the robustness tables (optional)
+    attacks = "../scenarios/attacks"       # run the attack scenarios too (optional)
 
     [controllers]
     "open loop" = "none"
@@ -71,6 +72,7 @@ class StudySpec:
     runs: tuple[RunSpec, ...]
     design_files: tuple[Path, ...] = ()
     text: str = ""
+    attacks: Path | None = None
 
 
 @dataclass
@@ -149,6 +151,9 @@ def load_study(path: str | os.PathLike[str]) -> StudySpec:
         )
     if not runs:
         raise _err(p, "runs", [], "must name at least one scenario")
+    attacks = (base / st["attacks"]).resolve() if st.get("attacks") else None
+    if attacks is not None and not attacks.is_dir():
+        raise _err(p, "study.attacks", st["attacks"], "is not a folder of attack scenarios")
     designs = tuple((base / d).resolve() for d in st.get("design_files", []))
     for d in designs:
         if not d.is_file():
@@ -163,6 +168,7 @@ def load_study(path: str | os.PathLike[str]) -> StudySpec:
         runs=tuple(runs),
         design_files=designs,
         text=text,
+        attacks=attacks,
     )
 
 
