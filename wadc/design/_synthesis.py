@@ -765,6 +765,9 @@ def _hinfmix_once(
         # stall with NumericalError on the 39-bus plants), and is the fall-back design.
         lm0 = _Lmis(ps, n_zinf, n_z2)
         cons0 = lm0.base() + lm0.lyapunov()
+        if fix_d2:
+            # D_2cl = D22 D_hat Dy1 = 0, so that the stage-0 controller has a finite H2 norm.
+            cons0.append(ps.D22 @ lm0.Dh @ ps.Dy1 == 0)
         for reg in regions:
             cons0 += lm0.region(reg)
         status0, dt0, it0 = _solve(cp.Problem(cp.Minimize(0), cons0), solver, opts)
