@@ -27,7 +27,6 @@ from wadc.design import (
     region_contains,
     run_design,
     select_signals,
-    shift_dispatch,
     to_statespace,
     write_controller,
 )
@@ -138,6 +137,8 @@ def test_selection_covers_the_modes():
 
 
 def test_shift_dispatch_keeps_total():
+    from wadc.grid import shift_dispatch
+
     case = build_case(design_from_dict({"name": "X"}))
     net = shift_dispatch(case.network, ["G4", "G5", "G6", "G7"], 150.0)
     assert abs(net.pg.sum() - case.network.pg.sum()) < 1e-9

@@ -33,7 +33,6 @@ from wadc.design._pipeline import (
     load_design,
     run_design,
     select_signals,
-    shift_dispatch,
 )
 from wadc.design._plant import (
     DesignPlantError,
@@ -133,7 +132,6 @@ __all__ = [
     "robustness_sweep",
     "run_design",
     "select_signals",
-    "shift_dispatch",
     "signal_kind",
     "to_statespace",
     "track_modes",

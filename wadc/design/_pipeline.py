@@ -26,6 +26,8 @@ from typing import Any
 import control
 import numpy as np
 
+from wadc.grid import OPERATING_POINT_KEYS
+
 from ._controller_file import InputSignal, OutputChannel, from_statespace, write_controller
 from ._measures import geometric_measures, signal_kind
 from ._norms import h2_norm, hinf_norm, is_stable
@@ -123,83 +125,31 @@ def load_design(path: str | Path) -> DesignSpec:
 
 
 # ------------------------------------------------------------------------------------ the case
-def shift_dispatch(net, area: Sequence[str], delta_mw: float):
-    """Move ``delta_mw`` of generation into ``area`` (proportionally to the dispatch) and out of
-    the other non-slack generators (proportionally), keeping the total dispatch.
-
-    Parameters
-    ----------
-    net : wadc.grid.Network
-    area : sequence of str
-        Generator names of the receiving area (a positive ``delta_mw`` raises their output).
-    delta_mw : float
-        Transfer in MW.
-
-    Returns
-    -------
-    wadc.grid.Network
-    """
-    names = list(net.gen_names)
-    missing = [g for g in area if g not in names]
-    if missing:
-        raise DesignError(f"unknown generator(s) {missing}")
-    pg = np.asarray(net.pg, dtype=float).copy()
-    slack_rows = set(np.flatnonzero(net.bus_type == 3).tolist())
-    is_slack = np.array([int(r) in slack_rows for r in net.gen_i])
-    ina = np.array([g in area for g in names])
-    rest = ~ina & ~is_slack & net.gen_on
-    if pg[ina].sum() <= 0 or pg[rest].sum() <= 0:
-        raise DesignError("dispatch shift: an area without generation")
-    pg[ina] += delta_mw * pg[ina] / pg[ina].sum()
-    pg[rest] -= delta_mw * pg[rest] / pg[rest].sum()
-    return net.scaled(pg=pg)
-
-
 def build_case(spec: DesignSpec, network=None):
     """The case of a design with its operating-point overrides applied.
 
-    ``[operating_point]`` keys: ``machine_model``, ``no_controls``, ``machine_damping`` (pu on the
-    machine base, replaces every machine's ``D``), ``load_scale`` (all loads and dispatch scaled),
-    ``transfer_mw`` with ``transfer_area`` (dispatch moved into the area), ``outage`` (a branch
-    ``"16_17"`` out of service).
+    ``[operating_point]`` takes the keys of :func:`wadc.grid.apply_operating_point`:
+    ``machine_model``, ``no_controls``, ``machine_damping`` (pu on the machine base, replaces
+    every machine's ``D``), ``load_scale`` (all loads and dispatch scaled), ``transfer_mw`` with
+    ``transfer_area`` (dispatch moved into the area), ``outage``/``outages`` (branches such as
+    ``"16_17"`` out of service). With ``network`` given, only the machine keys apply and the
+    network replaces the case's.
     """
-    from dataclasses import replace
-
-    from wadc.grid import load_case
+    from wadc.grid import CaseError, apply_operating_point, load_case
 
     op = dict(spec.operating_point)
-    known = {
-        "machine_model",
-        "no_controls",
-        "machine_damping",
-        "load_scale",
-        "transfer_mw",
-        "transfer_area",
-        "outage",
-    }
-    unknown = set(op) - known
-    if unknown:
-        raise DesignError(f"[operating_point]: unknown key(s) {sorted(unknown)}")
-    case = load_case(spec.case)
-    if op.get("machine_model") or op.get("no_controls"):
-        case = case.with_overrides(op.get("machine_model"), bool(op.get("no_controls", False)))
-    if "machine_damping" in op:
-        d = float(op["machine_damping"])
-        gens = tuple(replace(g, machine=replace(g.machine, d_pu=d)) for g in case.generators)
-        case = replace(case, generators=gens)
-    net = case.network if network is None else network
-    if network is None:
-        if "load_scale" in op:
-            s = float(op["load_scale"])
-            net = net.scaled(load_scale=np.full(net.n_bus, s), pg=net.pg * s)
-        if "transfer_mw" in op:
-            net = shift_dispatch(
-                net, op.get("transfer_area", ["G4", "G5", "G6", "G7"]), float(op["transfer_mw"])
-            )
-        if "outage" in op:
-            a, b = (int(x) for x in str(op["outage"]).split("_")[:2])
-            net = net.with_branch_status(net.branch_index(a, b), False)
-    return case.with_network(net)
+    machine_keys = ("machine_model", "no_controls", "machine_damping")
+    try:
+        case = load_case(spec.case)
+        if network is None:
+            return apply_operating_point(case, op, where="[operating_point]")
+        unknown = sorted(set(op) - set(OPERATING_POINT_KEYS))
+        if unknown:
+            raise CaseError(f"[operating_point]: unknown key(s) {unknown}")
+        machine = {k: v for k, v in op.items() if k in machine_keys}
+        return apply_operating_point(case, machine).with_network(network)
+    except CaseError as exc:
+        raise DesignError(str(exc)) from exc
 
 
 # ------------------------------------------------------------------------------- selection

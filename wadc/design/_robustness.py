@@ -21,8 +21,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from wadc.grid import shift_dispatch
+
 from ._controller_file import read_controller, to_statespace
-from ._pipeline import DesignError, DesignSpec, build_case, shift_dispatch
+from ._pipeline import DesignError, DesignSpec, build_case
 from ._verify import interarea_comparison
 
 __all__ = ["OperatingPoint", "operating_points", "robustness_sweep", "heavily_loaded_lines"]
