@@ -157,6 +157,17 @@ class RejectionLog:
             out.setdefault(g, {})["accepted"] = n
         return out
 
+    def summary(self, enabled: bool, last: int = 20) -> dict[str, Any]:
+        """The ``defence`` entry of a node result: counts and the last ``last`` rejections."""
+        return {
+            "enabled": enabled,
+            "rejections": self.as_dict(),
+            "recent": [
+                {"t_s": r.time_s, "source": r.source, "reason": str(r.reason), "detail": r.detail}
+                for r in list(self.recent)[-last:]
+            ],
+        }
+
 
 # --------------------------------------------------------------------------------------------
 # Configuration helpers

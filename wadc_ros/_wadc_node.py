@@ -246,19 +246,7 @@ class WadcCore:
             "unmeasured_inputs": self.unmeasured,
             "sets_skipped": self.sets_skipped,
             "ignored": dict(self.ignored),
-            "defence": {
-                "enabled": self.guard is not None,
-                "rejections": self.defence_log.as_dict(),
-                "recent": [
-                    {
-                        "t_s": r.time_s,
-                        "source": r.source,
-                        "reason": str(r.reason),
-                        "detail": r.detail,
-                    }
-                    for r in list(self.defence_log.recent)[-20:]
-                ],
-            },
+            "defence": self.defence_log.summary(self.guard is not None),
             "link": {
                 "name": self.link_config.name,
                 "sent": self.link.stats.sent,
