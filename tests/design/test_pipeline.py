@@ -9,6 +9,7 @@ import control
 import numpy as np
 import pytest
 
+from tests.small_design import SMALL_DESIGN
 from wadc.design import (
     DesignError,
     InputSignal,
@@ -144,20 +145,6 @@ def test_shift_dispatch_keeps_total():
     assert abs(net.pg.sum() - case.network.pg.sum()) < 1e-9
     ina = [case.network.gen_names.index(g) for g in ("G4", "G5", "G6", "G7")]
     assert abs(net.pg[ina].sum() - case.network.pg[ina].sum() - 150.0) < 1e-9
-
-
-SMALL_DESIGN = {
-    "name": "S1",
-    "case": "ieee39",
-    "description": "small end-to-end test design",
-    "operating_point": {"machine_model": "classical", "no_controls": True, "machine_damping": 8.0},
-    "signals": {"actuator": "tm", "n_generators": 2, "n_measurements": 2,
-                "regulated": ["dw_coi_1_2"]},
-    "reduction": {"plant_order": 10, "controller_order": 10},
-    "weights": {"w1": {"gain": 1.0, "pole": 2.0}, "w2": {"gain": 1.0},
-                "w3": {"gain": 1.0, "zero": 1.0, "pole": 5.0}},
-    "specifications": {"zeta_min": 0.05, "alpha": 0.02, "beta": 8.0},
-}  # fmt: skip
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ import control
 import numpy as np
 import pytest
 
+from tests.small_design import SMALL_DESIGN
 from wadc.study._comm import (
     closed_loop_eigs_with_delay,
     controller_statespace,
@@ -22,18 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 C1 = ROOT / "controllers" / "C1.json"
 BUS16 = ROOT / "scenarios" / "bus16_fault.toml"
 
-SMALL = {
-    "name": "S1",
-    "case": "ieee39",
-    "description": "small delay-aware test design",
-    "operating_point": {"machine_model": "classical", "no_controls": True, "machine_damping": 8.0},
-    "signals": {"actuator": "tm", "n_generators": 2, "n_measurements": 2,
-                "regulated": ["dw_coi_1_2"]},
-    "reduction": {"plant_order": 10, "controller_order": 10},
-    "weights": {"w1": {"gain": 1.0, "pole": 2.0}, "w2": {"gain": 1.0},
-                "w3": {"gain": 1.0, "zero": 1.0, "pole": 5.0}},
-    "specifications": {"zeta_min": 0.05, "alpha": 0.02, "beta": 8.0},
-}  # fmt: skip
+SMALL = SMALL_DESIGN
 
 
 @pytest.fixture(scope="module")
