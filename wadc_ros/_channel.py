@@ -483,6 +483,8 @@ class Link:
         self._max_index_out = -1
         self._delay_sum = 0.0
         self._ge_states = bytearray()  # Gilbert-Elliott state per stream position (1 = bad)
+        # an ideal link draws nothing: its decisions need no hashing of the message key
+        self._random = not (isinstance(config.loss, NoLoss) and isinstance(config.jitter, NoJitter))
         self.stats = LinkStats()
 
     # -- decisions (pure functions of seed, name, key, seq) --
@@ -509,6 +511,9 @@ class Link:
         the ordering constraint of ``allow_reorder = False``.
         """
         cfg = self.config
+        if not self._random:
+            _canon(key)  # the key is still checked
+            return float(stamp_s) + cfg.delay_s
         key_text = _canon(key)
         u_delay, u_loss, _, _ = _uniforms(self.seed, cfg.name, "msg", key_text)
         loss = cfg.loss

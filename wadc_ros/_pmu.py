@@ -99,9 +99,9 @@ class PhasorFrame:
         Rate of change of frequency (Hz/s).
     lines : tuple of str
         Monitored line names (``"16_17"``, ``"16_17_2"``), the PMU bus first.
-    currents : numpy.ndarray of complex
+    currents : tuple of complex
         Line current phasors at the PMU's end (pu), in the order of ``lines``.
-    p, q : numpy.ndarray of float
+    p, q : tuple of float
         Active and reactive line power leaving the bus, ``P + jQ = V * conj(I)`` (pu).
     seq : int
         Frame counter of the PMU, starting at 0.
@@ -118,9 +118,9 @@ class PhasorFrame:
     frequency: float
     rocof: float
     lines: tuple[str, ...]
-    currents: np.ndarray
-    p: np.ndarray
-    q: np.ndarray
+    currents: tuple[complex, ...]
+    p: tuple[float, ...]
+    q: tuple[float, ...]
     seq: int
     stat: int = 0
     quality: int = Q_GOOD
@@ -264,35 +264,37 @@ class Pmu:
         """Forget all history (frame counter, frequency estimate, filter buffer)."""
         self._k_next: int | None = None
         self._seq = 0
-        self._prev: tuple[float, complex, np.ndarray] | None = None  # last raw sample
+        self._prev: tuple[float, complex, tuple[complex, ...]] | None = None  # last raw sample
         self._buf_v: list[complex] = []
-        self._buf_i: list[np.ndarray] = []
+        self._buf_i: list[tuple[complex, ...]] = []
         self._prev_angle: tuple[float, float] | None = None  # (tag, angle) of last frame
         self._prev_freq: float | None = None
 
-    def _currents(self, i_lines: Mapping[str, complex] | Sequence[complex]) -> np.ndarray:
+    def _currents(self, i_lines: Mapping[str, complex] | Sequence[complex]) -> tuple[complex, ...]:
         lines = self.config.lines
         if isinstance(i_lines, Mapping):
             try:
                 vals = [i_lines[name] for name in lines]
             except KeyError as e:
                 raise ValueError(f"PMU {self.config.pmu_id!r}: no current for line {e}") from None
+        elif isinstance(i_lines, list | tuple):
+            vals = i_lines
         else:
-            vals = list(np.asarray(i_lines, dtype=complex).ravel()) if len(lines) else []
-            if len(vals) != len(lines):
-                raise ValueError(
-                    f"PMU {self.config.pmu_id!r}: expected {len(lines)} line currents, "
-                    f"got {len(vals)}"
-                )
-        return np.asarray(vals, dtype=complex)
+            vals = np.asarray(i_lines, dtype=complex).ravel().tolist() if len(lines) else []
+        if len(vals) != len(lines):
+            raise ValueError(
+                f"PMU {self.config.pmu_id!r}: expected {len(lines)} line currents, got {len(vals)}"
+            )
+        return tuple(complex(c) for c in vals)
 
-    def _noisy(self, z: np.ndarray) -> np.ndarray:
+    def _noisy(self, z: list[complex]) -> list[complex]:
         cfg = self.config
         if cfg.mag_sigma == 0.0 and cfg.angle_sigma_rad == 0.0:
             return z
-        em = self._rng.normal(0.0, 1.0, z.shape) * cfg.mag_sigma
-        ea = self._rng.normal(0.0, 1.0, z.shape) * cfg.angle_sigma_rad
-        return z * (1.0 + em) * np.exp(1j * ea)
+        a = np.asarray(z, dtype=complex)
+        em = self._rng.normal(0.0, 1.0, a.shape) * cfg.mag_sigma
+        ea = self._rng.normal(0.0, 1.0, a.shape) * cfg.angle_sigma_rad
+        return (a * (1.0 + em) * np.exp(1j * ea)).tolist()
 
     def sample(
         self,
@@ -317,6 +319,12 @@ class Pmu:
             The frame tagged with the latest reporting instant ``<= t`` not yet reported, or
             ``None``. If several instants were passed since the last call, only the latest is
             reported and ``missed_instants`` counts the others.
+
+        Notes
+        -----
+        Plain Python arithmetic on the few phasors of a PMU: per frame it costs a few
+        microseconds, where numpy's per-call overhead on such tiny arrays cost ten times that
+        (this is the critical path of the node graph's latency).
         """
         cfg = self.config
         rate = cfg.reporting_rate
@@ -340,23 +348,26 @@ class Pmu:
         self._k_next = k_now + 1
         tag = k_now / rate
         if cfg.filter == "moving_average":
-            v_est = complex(np.mean(self._buf_v))
-            i_est = np.mean(np.vstack(self._buf_i), axis=0) if len(cfg.lines) else cur
+            n = len(self._buf_v)
+            v_est = sum(self._buf_v) / n
+            i_est = tuple(sum(col) / n for col in zip(*self._buf_i, strict=True)) or cur
         elif prev is not None and prev[0] < tag < t:
             a = (tag - prev[0]) / (t - prev[0])
             v_est = prev[1] + a * (v - prev[1])
-            i_est = prev[2] + a * (cur - prev[2])
+            i_est = tuple(c0 + a * (c1 - c0) for c0, c1 in zip(prev[2], cur, strict=True))
         else:
             v_est, i_est = v, cur
         self._buf_v.clear()
         self._buf_i.clear()
-        return self._frame(tag, v_est, np.asarray(i_est, dtype=complex), quality)
+        return self._frame(tag, v_est, i_est, quality)
 
-    def _frame(self, tag: float, v: complex, cur: np.ndarray, quality: int) -> PhasorFrame:
+    def _frame(self, tag: float, v: complex, cur: tuple[complex, ...], quality: int) -> PhasorFrame:
         cfg = self.config
         f0 = cfg.nominal_frequency_hz
         stat = 0 if self.sync_ok else STAT_NOT_SYNC
-        finite = math.isfinite(v.real) and math.isfinite(v.imag) and bool(np.isfinite(cur).all())
+        isfinite = math.isfinite
+        finite = isfinite(v.real) and isfinite(v.imag)
+        finite = finite and all(isfinite(c.real) and isfinite(c.imag) for c in cur)
         if not finite:
             stat |= STAT_PMU_ERROR
             quality |= Q_NONFINITE_INPUT
@@ -379,11 +390,11 @@ class Pmu:
         else:
             self._prev_angle = None
             self._prev_freq = None
-        noisy = self._noisy(np.concatenate(([v], cur)))
-        vn, cn = complex(noisy[0]), noisy[1:]
+        noisy = self._noisy([v, *cur])
+        vn, cn = noisy[0], tuple(noisy[1:])
         if cfg.freq_sigma_hz > 0.0:
             freq += float(self._rng.normal(0.0, cfg.freq_sigma_hz))
-        s = vn * np.conj(cn)
+        s = [vn * c.conjugate() for c in cn]
         frame = PhasorFrame(
             pmu_id=cfg.pmu_id,
             bus=cfg.bus,
@@ -393,8 +404,8 @@ class Pmu:
             rocof=rocof,
             lines=cfg.lines,
             currents=cn,
-            p=s.real.copy(),
-            q=s.imag.copy(),
+            p=tuple(x.real for x in s),
+            q=tuple(x.imag for x in s),
             seq=self._seq,
             stat=stat,
             quality=quality,
@@ -541,22 +552,18 @@ class Pdc:
             return "unknown_pmu"
         if f.stat & STAT_DATA_ERROR_MASK:
             return "stat_error"
-        values = np.concatenate(
-            (
-                [f.t_meas, f.voltage.real, f.voltage.imag, f.frequency, f.rocof],
-                np.asarray(f.currents, dtype=complex).view(float),
-                np.asarray(f.p, dtype=float),
-                np.asarray(f.q, dtype=float),
-            )
-        )
-        if not np.isfinite(values).all():
+        isfinite = math.isfinite
+        v, cur = complex(f.voltage), [complex(c) for c in f.currents]
+        scalars = (f.t_meas, v.real, v.imag, f.frequency, f.rocof, *f.p, *f.q)
+        if not all(isfinite(x) for x in scalars) or not all(
+            isfinite(c.real) and isfinite(c.imag) for c in cur
+        ):
             return "nan"
         lim = self.limits
-        s = np.hypot(f.p, f.q)
         if (
-            abs(f.voltage) > lim.vm_max
-            or (len(f.currents) and np.abs(f.currents).max() > lim.i_max)
-            or (len(s) and s.max() > lim.s_max)
+            abs(v) > lim.vm_max
+            or any(abs(c) > lim.i_max for c in cur)
+            or any(math.hypot(p, q) > lim.s_max for p, q in zip(f.p, f.q, strict=False))
             or not lim.f_min <= f.frequency <= lim.f_max
             or abs(f.rocof) > lim.rocof_max
         ):

@@ -15,8 +15,6 @@ from collections import Counter
 from dataclasses import replace
 from typing import Any
 
-import numpy as np
-
 from . import _msgs as M
 from ._channel import Link
 from ._pmu import AlignedSet, Pdc, Pmu
@@ -58,10 +56,10 @@ def frame_to_msg(f: CoreFrame) -> Any:
         frequency=float(f.frequency),
         rocof=float(f.rocof),
         line_names=list(f.lines),
-        current_magnitude=np.abs(f.currents).tolist(),
-        current_angle=np.angle(f.currents).tolist(),
-        active_power=np.asarray(f.p, dtype=float).tolist(),
-        reactive_power=np.asarray(f.q, dtype=float).tolist(),
+        current_magnitude=[abs(c) for c in f.currents],
+        current_angle=[math.atan2(c.imag, c.real) for c in f.currents],
+        active_power=[float(x) for x in f.p],
+        reactive_power=[float(x) for x in f.q],
         seq=f.seq & 0xFFFFFFFF,
         stat=f.stat & 0xFFFF,
         quality=(f.quality & 0x7F) | (_QUALITY_INVALID if f.stat & 0xC000 else 0),
@@ -71,15 +69,14 @@ def frame_to_msg(f: CoreFrame) -> Any:
 def msg_to_frame(m: Any) -> CoreFrame:
     """Convert a ``PhasorFrame`` message back to a core frame (powers recomputed if absent)."""
     v = cmath.rect(m.voltage_magnitude, m.voltage_angle)
-    cur = np.array(
-        [cmath.rect(a, b) for a, b in zip(m.current_magnitude, m.current_angle, strict=False)],
-        dtype=complex,
+    cur = tuple(
+        cmath.rect(a, b) for a, b in zip(m.current_magnitude, m.current_angle, strict=False)
     )
     if len(m.active_power) == len(cur) and len(m.reactive_power) == len(cur):
-        p, q = np.asarray(m.active_power, float), np.asarray(m.reactive_power, float)
+        p, q = tuple(map(float, m.active_power)), tuple(map(float, m.reactive_power))
     else:
-        s = v * np.conj(cur)
-        p, q = s.real, s.imag
+        s = [v * c.conjugate() for c in cur]
+        p, q = tuple(x.real for x in s), tuple(x.imag for x in s)
     return CoreFrame(
         pmu_id=str(m.pmu_id),
         bus=int(m.bus),

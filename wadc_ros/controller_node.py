@@ -70,8 +70,9 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         sub_clock = None if lockstep else node.create_subscription(TOPICS["clock"], M.Clock, CLOCK)
         sub = node.create_subscription(TOPICS["aligned"], M.PdcFrame, GRAPH_QOS)
-        # realtime: wake on a set or a clock tick (hold steps follow the clock), not a 2 ms poll
-        waiter = sub if lockstep else node.create_wait_group(sub, sub_clock)
+        # realtime: wake on a set or at the next release / hold step; the clock samples are taken
+        # then (waking on every tick too would compete with the PMU node for the CPU just when
+        # the set is on its way)
         period, buffered, ref, last_step = sc.period_s, [], None, None
         freeze_gc()
 
@@ -122,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
                         timeout = min(timeout, nxt - now)
                     if last_step is not None:
                         timeout = min(timeout, last_step + 1.5 * period - now)
-                waiter.wait(max(0.0, timeout))
+                sub.wait(max(0.0, timeout))
         res = {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
         res["loop_cpu_s"] = time.process_time() - cpu0
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
