@@ -3,12 +3,16 @@
 Ten PMUs at 60 frames/s, realtime clock, no injected delay or loss on any link, PDC wait window
 20 ms. The grid records the wall time at which it publishes the phasors of each reporting
 instant and the wall time at which the command computed from them arrives back (grid_sim ->
-pmu/PDC -> controller -> grid_sim, three DDS hops). Runs the graph ``--runs`` times with each
-serializer (cyclonedds-python's and the generated codec, interleaved) and prints side by side
-the median p50/p90/p99 (target p99 < 5 ms), the share of commands later than 5 ms, the CPU
-per reporting period of each node, and the codec cost per message.
+pmu/PDC -> controller -> grid_sim, three DDS hops). Runs the graph ``--runs`` times in each
+configuration, interleaved, and prints side by side the median p50/p90/p99 (target p99 < 5 ms),
+the share of commands later than 5 ms, the CPU per reporting period of each node, and the
+codec cost per message. The configurations are the serializer (``--codec``: the generated
+codec, cyclonedds-python's, or both) times the scheduling of the three nodes (``--sched``:
+normal, ``SCHED_FIFO`` at ``--rt-priority``, or both). ``--load N`` keeps N busy-looping
+processes at normal priority running during every run, the way a shared machine is loaded.
 
-Usage: ``.venv/bin/python bench/graph_latency.py [--seconds 10] [--runs 3] [--codec both]``
+Usage: ``.venv/bin/python bench/graph_latency.py [--seconds 10] [--runs 3] [--codec generated]
+[--sched both] [--load 2]``
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -32,9 +37,12 @@ from wadc_ros._transport import CODEC_ENV  # noqa: E402
 NODES = ("grid_sim", "pmu", "controller")
 
 
-def _one(sc: Path, codec: str) -> dict:
+def _one(sc: Path, codec: str, rt_priority: int) -> dict:
     os.environ[CODEC_ENV] = codec
-    res = run_scenario(sc, domain_id=1 + os.getpid() % 200)
+    res = run_scenario(sc, domain_id=1 + os.getpid() % 200, rt_priority=rt_priority)
+    sched = set(res.summary["scheduling"].values())
+    if rt_priority and sched != {f"SCHED_FIFO {rt_priority}"}:
+        raise SystemExit(f"SCHED_FIFO {rt_priority} was not applied: {sorted(sched)}")
     g = res.results["grid_sim"]
     lat = np.asarray(g["wall_latency_s"]) * 1e3
     lat = lat[len(lat) // 10 :]  # skip the start-up transient
@@ -55,40 +63,68 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--pmus", type=int, default=10)
     ap.add_argument("--runs", type=int, default=3, help="runs per codec (median)")
-    ap.add_argument("--codec", choices=("both", "generated", "cyclonedds"), default="both")
+    ap.add_argument("--codec", choices=("both", "generated", "cyclonedds"), default="generated")
+    ap.add_argument("--sched", choices=("both", "normal", "fifo"), default="both")
+    ap.add_argument("--rt-priority", type=int, default=50, help="SCHED_FIFO priority (fifo)")
+    ap.add_argument("--load", type=int, default=0, help="busy-looping processes during the runs")
     args = ap.parse_args()
     codecs = ("cyclonedds", "generated") if args.codec == "both" else (args.codec,)
-    out: dict[str, list[dict]] = {c: [] for c in codecs}
-    with tempfile.TemporaryDirectory() as tmp:
-        ctrl = write_controller(Path(tmp) / "LL1.json")
-        sc = write_scenario(
-            Path(tmp) / "lat.toml", ctrl, args.seconds, 0.0, 0.0, "realtime", n_pmus=args.pmus
-        )
-        sc.write_text(sc.read_text().replace("delay_s = 0.002", "delay_s = 0.0"))
-        for _ in range(args.runs):
-            for c in codecs:
-                out[c].append(_one(sc, c))
-    print(f"{args.pmus} PMUs at 60 frames/s, realtime, {args.seconds:.0f} s, no injected delay")
+    prios = {"normal": (0,), "fifo": (args.rt_priority,), "both": (0, args.rt_priority)}
+    configs = [(c, p) for c in codecs for p in prios[args.sched]]
+    out: dict[tuple[str, int], list[dict]] = {cfg: [] for cfg in configs}
+    burners = [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(args.load)
+    ]
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            ctrl = write_controller(Path(tmp) / "LL1.json")
+            sc = write_scenario(
+                Path(tmp) / "lat.toml", ctrl, args.seconds, 0.0, 0.0, "realtime", n_pmus=args.pmus
+            )
+            sc.write_text(sc.read_text().replace("delay_s = 0.002", "delay_s = 0.0"))
+            for _ in range(args.runs):
+                for c, prio in configs:
+                    out[(c, prio)].append(_one(sc, c, prio))
+    finally:
+        for b in burners:
+            b.kill()
+            b.wait()
+    print(
+        f"{args.pmus} PMUs at 60 frames/s, realtime, {args.seconds:.0f} s, no injected delay, "
+        f"{args.load} busy-looping processes beside the graph ({os.cpu_count()} CPUs)"
+    )
     print(f"medians of {args.runs} interleaved runs; CPU = node process CPU per reporting period")
     print(
-        f"{'codec':<11} {'p50 ms':>7} {'p90 ms':>7} {'p99 ms':>7} {'max ms':>7} {'>5ms %':>7}"
-        + "".join(f" {n + ' us':>14}" for n in NODES)
+        f"{'codec':<11} {'sched':<14} {'p50 ms':>7} {'p90 ms':>7} {'p99 ms':>7} {'max ms':>7} "
+        f"{'>5ms %':>7}" + "".join(f" {n + ' us':>14}" for n in NODES)
     )
     med = {}
-    for c, runs in out.items():
-        m = med[c] = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+    for (c, prio), runs in out.items():
+        m = med[(c, prio)] = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+        sched = f"SCHED_FIFO {prio}" if prio else "normal"
         print(
-            f"{c:<11} {m['p50']:>7.2f} {m['p90']:>7.2f} {m['p99']:>7.2f} {m['max']:>7.1f} "
-            f"{m['over5']:>7.2f}" + "".join(f" {m[n]:>14.0f}" for n in NODES)
+            f"{c:<11} {sched:<14} {m['p50']:>7.2f} {m['p90']:>7.2f} {m['p99']:>7.2f} "
+            f"{m['max']:>7.1f} {m['over5']:>7.2f}" + "".join(f" {m[n]:>14.0f}" for n in NODES)
         )
-        print(f"{'':<11} p99 of each run: " + ", ".join(f"{r['p99']:.2f}" for r in runs))
+        print(
+            f"{'':<26} p99 of each run: "
+            + ", ".join(f"{r['p99']:.2f}" for r in runs)
+            + f" (target p99 < 5 ms: {'met' if m['p99'] < 5 else 'NOT met'})"
+        )
     if len(codecs) == 2:
-        a, b = med["cyclonedds"], med["generated"]
-        print(
-            f"generated / cyclonedds: p50 x{b['p50'] / a['p50']:.2f}, "
-            f"p99 x{b['p99'] / a['p99']:.2f} "
-            f"(target p99 < 5 ms: {'met' if b['p99'] < 5 else 'NOT met'})"
-        )
+        for prio in prios[args.sched]:
+            a, b = med[("cyclonedds", prio)], med[("generated", prio)]
+            print(
+                f"generated / cyclonedds ({'SCHED_FIFO' if prio else 'normal'}): "
+                f"p50 x{b['p50'] / a['p50']:.2f}, p99 x{b['p99'] / a['p99']:.2f}"
+            )
+    if args.sched == "both":
+        for c in codecs:
+            a, b = med[(c, 0)], med[(c, args.rt_priority)]
+            print(
+                f"SCHED_FIFO / normal ({c}): p50 x{b['p50'] / a['p50']:.2f}, "
+                f"p99 x{b['p99'] / a['p99']:.2f}"
+            )
     cost = codec_costs(n_pmus=args.pmus)
     cy, ge = cost["cyclonedds"], cost["generated"]
     print(

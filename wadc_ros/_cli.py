@@ -23,6 +23,7 @@ def _run(args: argparse.Namespace) -> int:
         workdir=args.workdir,
         secure=args.secure,
         secure_python=args.secure_python,
+        rt_priority=args.rt_priority,
     )
     print(format_summary(res.summary))
     d = res.summary.get("defence", {})
@@ -91,6 +92,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--secure-python",
         metavar="PYTHON",
         help="secured interpreter (default .venv-secure/bin/python next to the repository)",
+    )
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="run the three nodes under SCHED_FIFO priority N (1-99; needs CAP_SYS_NICE): "
+        "keeps the wall-clock latency tail short on a loaded machine (default 0: normal)",
     )
     p.set_defaults(func=_run)
 

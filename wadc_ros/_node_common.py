@@ -31,6 +31,7 @@ __all__ = [
     "node_security",
     "parse_parameters",
     "pmu_topic",
+    "set_realtime_priority",
     "wait_matched",
     "write_result",
 ]
@@ -185,6 +186,41 @@ def freeze_gc() -> None:
     """
     gc.collect()
     gc.freeze()
+
+
+def set_realtime_priority(node: str, priority: int) -> str:
+    """Run this process's threads under ``SCHED_FIFO`` at ``priority`` (1-99); 0 leaves it.
+
+    Called before the DDS participant is created, so that the Cyclone DDS threads (receive,
+    timed events) inherit the policy: on a loaded machine a woken node then preempts the
+    ordinary processes instead of waiting for its time slice, which is what keeps the
+    measurement-to-command latency's tail short (``bench/graph_latency.py --load``). Needs
+    CAP_SYS_NICE or an ``rtprio`` resource limit; without it the node says so on stderr and
+    runs on under normal scheduling. The kernel's real-time throttling
+    (``/proc/sys/kernel/sched_rt_runtime_us``) still bounds what a runaway node could take.
+
+    Returns
+    -------
+    str
+        The policy in force, for the node's result: ``"SCHED_OTHER"``, ``"SCHED_FIFO 50"`` or
+        ``"SCHED_OTHER (SCHED_FIFO 50 refused: ...)"``.
+
+    Raises
+    ------
+    SystemExit
+        If ``priority`` is not an integer in 0-99.
+    """
+    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= 99:
+        raise SystemExit(f"{node}: parameter 'rt_priority' must be an int 0-99, got {priority!r}")
+    if priority == 0:
+        return "SCHED_OTHER"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        why = getattr(exc, "strerror", None) or str(exc)
+        log(node, f"WARNING: rt_priority {priority} not applied ({why}): normal scheduling")
+        return f"SCHED_OTHER (SCHED_FIFO {priority} refused: {why})"
+    return f"SCHED_FIFO {priority}"
 
 
 def write_result(path: str, data: dict[str, Any]) -> None:

@@ -42,6 +42,8 @@ __all__ = [
 ]
 
 REPO = Path(__file__).resolve().parents[1]
+NODE_NAMES = ("grid_sim", "pmu", "controller")
+"""The graph's node processes (an attack scenario adds ``attack``)."""
 ENCLAVE = {
     "grid_sim": "/wadc/grid_sim",
     "pmu": "/wadc/pmu",
@@ -289,6 +291,7 @@ def run_scenario(
     pmu_qos: str = "sensor_data",
     secure: str | os.PathLike[str] | None = None,
     secure_python: str | os.PathLike[str] | None = None,
+    rt_priority: int = 0,
 ) -> RunResult:
     """Run a scenario as three node processes over DDS (loopback only) and summarise it.
 
@@ -322,6 +325,10 @@ def run_scenario(
         secured run (the recorder runs in this process, which has no DDS Security).
     secure_python : path-like, optional
         The secured interpreter (default ``.venv-secure/bin/python`` next to the repository).
+    rt_priority : int
+        ``SCHED_FIFO`` priority (1-99) of the grid_sim, pmu and controller nodes, 0 for normal
+        scheduling (see :func:`~wadc_ros._node_common.set_realtime_priority`; the summary's
+        ``scheduling`` says what each node got).
 
     Returns
     -------
@@ -354,7 +361,16 @@ def run_scenario(
     env = dict(os.environ)
     env.setdefault("CYCLONEDDS_URI", LOOPBACK_CONFIG.as_uri())
     rec_n = 1 if record else 0
-    base = {"scenario": str(Path(scenario_file).resolve()), "domain_id": dom, "clock": mode}
+    if isinstance(rt_priority, bool) or not isinstance(rt_priority, int):
+        raise ValueError(f"rt_priority must be an int 0-99, got {rt_priority!r}")
+    if not 0 <= rt_priority <= 99:
+        raise ValueError(f"rt_priority must be an int 0-99, got {rt_priority!r}")
+    base = {
+        "scenario": str(Path(scenario_file).resolve()),
+        "domain_id": dom,
+        "clock": mode,
+        "rt_priority": rt_priority,
+    }
     cf = str(cfile.resolve()) if cfile else "none"
     specs = {
         "grid_sim": (
@@ -374,7 +390,10 @@ def run_scenario(
         ),
     }
     if sc.attack is not None:
-        specs["attack"] = ("attack_node", {"scenario": base["scenario"], "domain_id": dom})
+        specs["attack"] = (
+            "attack_node",
+            {"scenario": base["scenario"], "domain_id": dom},
+        )  # normal
         specs["attack"][1]["controller_file"] = cf if cfile else ""
     if model:
         specs["controller"] = (
@@ -456,6 +475,9 @@ def run_scenario(
         raise RuntimeError(f"grid_sim did not finish (exit {rcs.get('grid_sim')}):\n{text}")
     summary = summarize(results, sc)
     summary["defence"] = defence_summary(results)
+    summary["scheduling"] = {
+        n: results[n]["scheduling"] for n in NODE_NAMES if "scheduling" in results.get(n, {})
+    }
     if "attack" in results:
         summary["attack"] = results["attack"]
     if procs.restarts:

@@ -190,6 +190,9 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  latency measurement->command: simulated p50 {_ms(lat['sim_p50_s'])} p99 "
         f"{_ms(lat['sim_p99_s'])}; wall p50 {_ms(lat['wall_p50_s'])} p99 {_ms(lat['wall_p99_s'])}"
     )
+    sched = s.get("scheduling") or {}
+    if any(v != "SCHED_OTHER" for v in sched.values()):
+        lines.append("  scheduling: " + ", ".join(f"{n} {v}" for n, v in sched.items()))
     um = s.get("controller", {}).get("unmeasured_inputs")
     if um:
         lines.append(f"  WARNING: controller inputs not measured by any PMU: {', '.join(um)}")

@@ -23,6 +23,7 @@ from ._node_common import (
     node_security,
     or_exit,
     parse_parameters,
+    set_realtime_priority,
     wait_matched,
     write_result,
 )
@@ -42,6 +43,7 @@ PARAMETERS = {
     "start_timeout_s": 60.0,  # wall-clock limit for the start handshake
     "result_file": "",  # JSON with counters and latencies, written at the end
     "keystore": "",  # DDS Security keystore: join with enclave /wadc/<node> ("" = plain)
+    "rt_priority": 0,  # SCHED_FIFO priority 1-99 of all the node's threads (0 = normal)
 }
 
 
@@ -57,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     core = WadcCore(sc, or_exit(NODE, load_controller_file, cfile, expected_case=sc.case))
     if core.unmeasured:
         log(NODE, f"controller inputs not measured by any PMU: {core.unmeasured}")
+    sched = set_realtime_priority(NODE, p["rt_priority"])
     stop = StopFlag()
     node = Participant(
         p["domain_id"], NODE, namespace=NAMESPACE, security=node_security(NODE, p["keystore"])
@@ -125,6 +128,7 @@ def main(argv: list[str] | None = None) -> int:
                         timeout = min(timeout, last_step + 1.5 * period - now)
                 sub.wait(max(0.0, timeout))
         res = {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
+        res["scheduling"] = sched
         res["loop_cpu_s"] = time.process_time() - cpu0
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         write_result(p["result_file"], res)

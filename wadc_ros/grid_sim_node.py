@@ -23,6 +23,7 @@ from ._node_common import (
     node_security,
     or_exit,
     parse_parameters,
+    set_realtime_priority,
     wait_matched,
     write_result,
 )
@@ -40,6 +41,7 @@ PARAMETERS = {
     "deadline_s": 2.0,  # lockstep: wall-clock wait for a command before going on without it
     "result_file": "",  # JSON with traces and counters, written at the end
     "keystore": "",  # DDS Security keystore: join with enclave /wadc/<node> ("" = plain)
+    "rt_priority": 0,  # SCHED_FIFO priority 1-99 of all the node's threads (0 = normal)
 }
 
 
@@ -55,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
         allowed_generators=model.generators if model else None,
         expected_source=model.name if model else None,
     )
+    sched = set_realtime_priority(NODE, p["rt_priority"])
     stop = StopFlag()
     node = Participant(
         p["domain_id"], NODE, namespace=NAMESPACE, security=node_security(NODE, p["keystore"])
@@ -128,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         res["loop_cpu_s"] = time.process_time() - cpu0
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         res.update(clock=clock, deadline_misses=deadline_misses, wall_s=time.monotonic() - t_wall0)
+        res["scheduling"] = sched
         write_result(p["result_file"], res)
         return 0
     finally:

@@ -21,6 +21,7 @@ from ._node_common import (
     or_exit,
     parse_parameters,
     pmu_topic,
+    set_realtime_priority,
     wait_matched,
     write_result,
 )
@@ -39,6 +40,7 @@ PARAMETERS = {
     "start_timeout_s": 60.0,  # wall-clock limit for the start handshake
     "result_file": "",  # JSON with counters, written at the end
     "keystore": "",  # DDS Security keystore: join with enclave /wadc/<node> ("" = plain)
+    "rt_priority": 0,  # SCHED_FIFO priority 1-99 of all the node's threads (0 = normal)
 }
 
 
@@ -48,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     sc = or_exit(NODE, load_scenario, p["scenario"])
     lockstep = (p["clock"] or sc.clock) == "lockstep"
     core = PmuPdcCore(sc)
+    sched = set_realtime_priority(NODE, p["rt_priority"])
     stop = StopFlag()
     qos = RELIABLE_DEFAULT if p["pmu_qos"] == "reliable" else SENSOR_DATA
     node = Participant(
@@ -93,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
         res["loop_cpu_s"] = time.process_time() - cpu0
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         res["clock"] = "lockstep" if lockstep else "realtime"
+        res["scheduling"] = sched
         write_result(p["result_file"], res)
         return 0
     finally:

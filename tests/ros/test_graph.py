@@ -100,6 +100,7 @@ def test_recording_repeats_and_decodes(files, tmp_path):
 
 
 def test_killing_controller_zeroes_modulation(files):
+    """Realtime, with the nodes under SCHED_FIFO where the machine allows it (--rt-priority)."""
     watchdog = 0.4
     sc = write_scenario(
         files / "kill.toml", files / "LL1.json", 5.0, 0.0, 0.0, "realtime", watchdog
@@ -134,7 +135,7 @@ def test_killing_controller_zeroes_modulation(files):
     th = threading.Thread(target=watch, daemon=True)
     th.start()
     try:
-        res = run_scenario(sc, domain_id=dom, on_started=killer)
+        res = run_scenario(sc, domain_id=dom, on_started=killer, rt_priority=10)
     finally:
         stop.set()
         th.join(2)
@@ -148,6 +149,9 @@ def test_killing_controller_zeroes_modulation(files):
     assert elapsed <= watchdog + 0.1
     assert all(not any(v) for t, v in seen if t > zero_t + 0.05)
     assert res.summary["watchdog_trips_s"]
+    sched = res.summary["scheduling"]
+    assert set(sched) == {"grid_sim", "pmu"}  # the killed controller wrote no result
+    assert all(v == "SCHED_FIFO 10" or "SCHED_FIFO 10 refused" in v for v in sched.values())
     g = res.results["grid_sim"]
     mod = np.asarray(g["modulation"])
     assert np.all(mod[-10:] == 0.0)

@@ -8,6 +8,7 @@
     clock: ""
     start_timeout_s: 60.0
     result_file: ""
+    rt_priority: 0          # SCHED_FIFO priority 1-99 (needs CAP_SYS_NICE); 0 = normal
 
 grid_sim:
   ros__parameters:

@@ -1,0 +1,59 @@
+"""Node helpers: real-time scheduling of the node processes."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from wadc_ros import _node_common as NC
+
+
+def test_rt_priority_zero_leaves_scheduling():
+    assert NC.set_realtime_priority("t", 0) == "SCHED_OTHER"
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
+
+
+@pytest.mark.parametrize("bad", [-1, 100, 2.5, True, "50"])
+def test_rt_priority_bad_value_names_parameter(bad):
+    with pytest.raises(SystemExit, match=r"'rt_priority' must be an int 0-99, got"):
+        NC.set_realtime_priority("t", bad)
+
+
+def test_rt_priority_refused_is_reported(monkeypatch, capsys):
+    def refuse(*args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    got = NC.set_realtime_priority("grid_sim", 40)
+    assert got == "SCHED_OTHER (SCHED_FIFO 40 refused: Operation not permitted)"
+    assert "[grid_sim] WARNING: rt_priority 40 not applied" in capsys.readouterr().err
+
+
+_CHILD = """
+import json, os, threading
+from wadc_ros._node_common import set_realtime_priority
+got = set_realtime_priority("child", 5)
+seen = {}
+t = threading.Thread(target=lambda: seen.update(thread=os.sched_getscheduler(0)))
+t.start(); t.join()
+print(json.dumps({"got": got, "main": os.sched_getscheduler(0), **seen,
+                  "fifo": os.SCHED_FIFO, "other": os.SCHED_OTHER}))
+"""
+
+
+def test_rt_priority_applies_to_later_threads():
+    """In a child process (never this one): threads created afterwards inherit SCHED_FIFO."""
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD], capture_output=True, text=True, check=True, timeout=60
+    )
+    r = json.loads(out.stdout)
+    if r["got"] == "SCHED_FIFO 5":
+        assert r["main"] == r["thread"] == r["fifo"]
+    else:  # no CAP_SYS_NICE here: refused, said so, and nothing changed
+        assert r["got"].startswith("SCHED_OTHER (SCHED_FIFO 5 refused")
+        assert "WARNING" in out.stderr
+        assert r["main"] == r["thread"] == r["other"]
