@@ -417,6 +417,8 @@ class DiscreteController:
             Ac, Bc = _d2c_zoh(A, B, model.sample_time_s, w)
             mats = _discretize(Ac, Bc, C, D, dt, method)
         self.Ad, self.Bd, self.Cd, self.Dd = (np.asarray(x, dtype=float) for x in mats)
+        # [y; x+] = [[Cd, Dd], [Ad, Bd]] @ [x; u]: one product per step
+        self._CDAB = np.block([[self.Cd, self.Dd], [self.Ad, self.Bd]])
         self._signals = model.input_signals
         self._op = np.array([i.operating_point for i in model.inputs])
         self._lo = np.array([o.min for o in model.outputs])
@@ -507,7 +509,7 @@ class DiscreteController:
         else:
             st.missing_steps += 1
             y = self._missing(t)
-        yc = np.clip(y, self._lo, self._hi)
+        yc = np.minimum(np.maximum(y, self._lo), self._hi)
         clipped = yc != y
         if clipped.any():
             st.saturated_time_s += self.dt
@@ -520,13 +522,14 @@ class DiscreteController:
             self._x[:] = 0.0
             self._r = self._y - self.Dd @ u if self.bumpless else np.zeros_like(self._y)
         with np.errstate(all="ignore"):
-            y = self.Cd @ self._x + self.Dd @ u + self._r
-            x = self.Ad @ self._x + self.Bd @ u
-        if not (np.isfinite(y).all() and np.isfinite(x).all()):
+            z = self._CDAB @ np.concatenate((self._x, u))
+            q = len(self._r)
+            y = z[:q] + self._r
+        if not np.isfinite(y.sum() + z.sum()):
             self._x[:] = 0.0
             self._r[:] = 0.0
             return None
-        self._x = x
+        self._x = z[q:]
         self._r *= self._a
         self._mode = "run"
         return y

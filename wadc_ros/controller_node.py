@@ -73,9 +73,8 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         sub_clock = None if lockstep else node.create_subscription(TOPICS["clock"], M.Clock, CLOCK)
         sub = node.create_subscription(TOPICS["aligned"], M.PdcFrame, GRAPH_QOS)
-        # realtime: wake on a set or at the next release / hold step; the clock samples are taken
-        # then (waking on every tick too would compete with the PMU node for the CPU just when
-        # the set is on its way)
+        # realtime: wake on a set or a clock tick (hold steps follow the clock), not a 2 ms poll
+        waiter = sub if lockstep else node.create_wait_group(sub, sub_clock)
         period, buffered, ref, last_step = sc.period_s, [], None, None
         freeze_gc()
 
@@ -126,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
                         timeout = min(timeout, nxt - now)
                     if last_step is not None:
                         timeout = min(timeout, last_step + 1.5 * period - now)
-                sub.wait(max(0.0, timeout))
+                waiter.wait(max(0.0, timeout))
         res = {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
         res["scheduling"] = sched
         res["loop_cpu_s"] = time.process_time() - cpu0
