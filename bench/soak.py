@@ -62,7 +62,9 @@ def write_soak_scenario(path: Path, seconds: float) -> Path:
     return path
 
 
-def soak(minutes: float, sample_s: float = 10.0, domain_id: int | None = None) -> dict[str, Any]:
+def soak(
+    minutes: float, sample_s: float = 10.0, domain_id: int | None = None, rt_priority: int = 0
+) -> dict[str, Any]:
     """Run the soak and return the per-minute figures.
 
     Parameters
@@ -73,6 +75,8 @@ def soak(minutes: float, sample_s: float = 10.0, domain_id: int | None = None) -
         RSS sampling interval (s).
     domain_id : int, optional
         DDS domain (default from the process id).
+    rt_priority : int
+        ``SCHED_FIFO`` priority of the three nodes (0: normal scheduling).
 
     Returns
     -------
@@ -124,7 +128,12 @@ def soak(minutes: float, sample_s: float = 10.0, domain_id: int | None = None) -
     th.start()
     try:
         res = run_scenario(
-            sc, domain_id=dom, on_started=sampler, timeout_s=minutes * 60 + 120, workdir=tmp.name
+            sc,
+            domain_id=dom,
+            on_started=sampler,
+            timeout_s=minutes * 60 + 120,
+            workdir=tmp.name,
+            rt_priority=rt_priority,
         )
     finally:
         stop.set()
@@ -161,8 +170,9 @@ def main() -> int:
     ap.add_argument("--sample-s", type=float, default=10.0, help="RSS sampling interval (s)")
     ap.add_argument("--domain-id", type=int, default=None)
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority of the nodes")
     a = ap.parse_args()
-    out = soak(a.minutes, a.sample_s, a.domain_id)
+    out = soak(a.minutes, a.sample_s, a.domain_id, a.rt_priority)
     print("minute  commands  p50 ms  p99 ms  RSS grid_sim / pmu / controller (MiB)")
     for r in out["minutes"]:
         p50 = "n/a" if r["p50_ms"] is None else f"{r['p50_ms']:.2f}"
