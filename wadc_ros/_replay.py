@@ -2,9 +2,15 @@
 
 Messages are published as the recorded CDR bytes (no decoding) on publishers with the graph's
 QoS. Timing: ``log`` follows the MCAP log times; ``sim`` follows the simulated time of the
-latest ``/clock`` message before each message (the original timing of a lockstep run, which was
-recorded faster than real time); ``auto`` picks ``sim`` when the recording's metadata says the
-run was lockstep. ``rate`` divides every interval.
+latest ``/clock`` message *published* before each message (the original timing of a lockstep
+run, which was recorded faster than real time); ``auto`` picks ``sim`` when the recording's
+metadata says the run was lockstep. ``rate`` divides every interval.
+
+The recorder drains its readers in batches that share one log time, so in log order a batch's
+``/clock`` samples come before all its other messages; ordering by the writers' publication
+time stamps (MCAP ``publish_time``, the DDS source time stamps, all from this host's clock)
+keeps each message with the step that produced it instead of bunching a batch on its last
+clock tick.
 """
 
 from __future__ import annotations
@@ -46,7 +52,8 @@ def schedule(rec: Any, timing: str = "auto") -> list[tuple[float, Any]]:
         t0 = rec.messages[0].log_time_ns
         return [((m.log_time_ns - t0) * 1e-9, m) for m in rec.messages]
     sim = 0.0
-    for m in rec.messages:
+    by_publication = sorted(rec.messages, key=lambda m: m.publish_time_ns or m.log_time_ns)
+    for m in by_publication:
         if m.topic == "/clock":
             sim = max(sim, M.stamp_to_ns(m.decode().clock) * 1e-9)
         out.append((sim, m))

@@ -28,6 +28,21 @@ def _fake_recording(path, clock="lockstep"):
     return read_recording(path)
 
 
+def test_sim_schedule_follows_publication_not_batched_log_times(tmp_path):
+    """The recorder logs a batch under one time, clocks first: publication order decides."""
+    with McapRecorder(tmp_path / "b.mcap", {"scenario": {"clock": "lockstep"}}) as rec:
+        t_log = 2_000_000_000  # one batch holding three steps
+        for k in range(3):
+            pub = 1_000_000_000 + k * 100_000
+            rec.write_message("/clock", M.Clock(clock=M.stamp_from_ns(k * 16_666_667)), t_log, pub)
+        for k in range(3):
+            pub = 1_000_000_000 + k * 100_000 + 50_000  # each set just after its clock tick
+            rec.write_message("/wadc/pdc/aligned", M.PdcFrame(seq=k), t_log, pub)
+    sim = schedule(read_recording(tmp_path / "b.mcap"), "sim")
+    sets = [(round(t, 6), m.decode().seq) for t, m in sim if m.topic == "/wadc/pdc/aligned"]
+    assert sets == [(0.0, 0), (round(0.016666667, 6), 1), (round(0.033333334, 6), 2)]
+
+
 def test_schedule_sim_and_log(tmp_path):
     rec = _fake_recording(tmp_path / "r.mcap")
     sim = schedule(rec, "auto")
