@@ -84,6 +84,16 @@ def test_round_trip(tmp_path, dt):
     assert read_controller(path).name == "C2"
 
 
+def test_written_file_mode_follows_umask(tmp_path):
+    """Like any file the user's tools write (0644 under umask 022), not mkstemp's 0600."""
+    old = os.umask(0o022)
+    try:
+        path = write_controller(tmp_path / "C1.json", _spec(None))
+    finally:
+        os.umask(old)
+    assert (path.stat().st_mode & 0o777) == 0o644
+
+
 def test_static_gain_round_trip(tmp_path):
     spec = ControllerSpec(
         name="K",
