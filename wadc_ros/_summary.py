@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from wadc.grid import dominant_mode, settling_time
+from wadc.grid import FIT_ERROR_LIMIT, dominant_mode, settling_time
 
 __all__ = ["format_summary", "oscillation_metrics", "summarize"]
 
@@ -42,14 +42,16 @@ def oscillation_metrics(
     Returns
     -------
     dict
-        ``freq_hz``, ``damping`` (ratio), ``amplitude`` and ``settling_time_s`` (after
-        ``t_start``; ``None`` when the signal never stays in the band), ``rms`` of the deviation.
+        ``freq_hz``, ``damping`` (ratio), ``amplitude``, ``fit_error`` (relative RMS error of
+        the matrix-pencil fit, see :class:`wadc.grid.RingdownMode`) and ``settling_time_s``
+        (after ``t_start``; ``None`` when the signal never stays in the band), ``rms`` of the
+        deviation.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
     sel = (t >= t_start - 1e-9) & np.isfinite(y)
     t, y = t[sel], y[sel]
-    out: dict[str, Any] = {"freq_hz": None, "damping": None, "amplitude": None}
+    out: dict[str, Any] = {"freq_hz": None, "damping": None, "amplitude": None, "fit_error": None}
     if len(t) < 16:
         return {**out, "settling_time_s": None, "rms": None}
     dt = float(np.median(np.diff(t)))
@@ -57,7 +59,12 @@ def oscillation_metrics(
     step = max(1, int(round(0.1 / dt)))
     md = dominant_mode(t[::step], y[::step], band_hz=band_hz)
     if md is not None:
-        out = {"freq_hz": md.freq_hz, "damping": md.damping, "amplitude": md.amplitude}
+        out = {
+            "freq_hz": md.freq_hz,
+            "damping": md.damping,
+            "amplitude": md.amplitude,
+            "fit_error": md.fit_error,
+        }
     settle = settling_time(t, y, band=settle_band, t0=t_start)
     out["settling_time_s"] = None if math.isinf(settle) else settle
     out["rms"] = float(np.sqrt(np.mean((y - y.mean()) ** 2)))
@@ -161,9 +168,15 @@ def format_summary(s: dict[str, Any]) -> str:
         )
         o = s["oscillation"]
         if o.get("damping") is not None:
+            fit = o.get("fit_error")
+            warn = (
+                f" (fit error {100 * fit:.0f} %: not a clean ringdown, do not trust the damping)"
+                if fit is not None and fit > FIT_ERROR_LIMIT
+                else ""
+            )
             lines.append(
                 f"  interarea oscillation ({s['signal']}): {o['freq_hz']:.3f} Hz, damping "
-                f"{100 * o['damping']:.1f} %, amplitude {o['amplitude']:.4f} pu"
+                f"{100 * o['damping']:.1f} %, amplitude {o['amplitude']:.4f} pu{warn}"
             )
         else:
             lines.append(f"  interarea oscillation ({s['signal']}): no mode found in 0.1-1 Hz")

@@ -45,6 +45,20 @@ def test_two_modes_with_noise_and_offset():
     assert by_f[1].damping == pytest.approx(0.035, abs=0.008)
 
 
+def test_fit_error_measures_what_the_fit_leaves_out():
+    t = np.arange(0, 15, 1 / 30)
+    two = _ringdown(t, [(0.65, 0.06, 1.0, 0.0), (1.02, 0.035, 1.0, 1.0)])
+    full = matrix_pencil(t, two, detrend=False)
+    assert full[0].fit_error < 1e-6 and full[0].reliable
+    assert {m.fit_error for m in full} == {full[0].fit_error}  # one figure per fit
+    # one real sinusoid (order 2) for a signal made of two equal ones: at least half is left
+    one = matrix_pencil(t, two, order=2, detrend=False)
+    assert one[0].fit_error > np.sqrt(0.5) and not one[0].reliable
+    # a swing held at a limit (clipped at 30 % of its amplitude) is not a sum of damped modes
+    clipped = np.clip(_ringdown(t, [(0.65, 0.02, 1.0, 0.0)]), -0.3, 0.3)
+    assert matrix_pencil(t, clipped, order=2, detrend=False)[0].fit_error > 0.1
+
+
 def test_estimate_matches_linear_model_on_nonlinear_ringdown(model39, lin39):
     """A small torque pulse at G1 rings the G1-vs-rest mode; its damping from the nonlinear
     response agrees with the eigenvalue."""

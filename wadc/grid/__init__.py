@@ -31,7 +31,13 @@ from wadc.grid._powerflow import (
     islands,
     solve_power_flow,
 )
-from wadc.grid._signal import RingdownMode, dominant_mode, matrix_pencil, settling_time
+from wadc.grid._signal import (
+    FIT_ERROR_LIMIT,
+    RingdownMode,
+    dominant_mode,
+    matrix_pencil,
+    settling_time,
+)
 from wadc.grid._simulate import (
     Simulation,
     SimulationDiverged,
@@ -75,6 +81,7 @@ __all__ = [
     "build_model",
     "channel_names",
     "coherent_groups",
+    "FIT_ERROR_LIMIT",
     "dominant_mode",
     "eig",
     "event_from_dict",

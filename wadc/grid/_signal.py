@@ -14,6 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+FIT_ERROR_LIMIT = 0.25
+"""Largest :attr:`RingdownMode.fit_error` (-) of a fit whose damping is taken at face value."""
+
 
 @dataclass(frozen=True)
 class RingdownMode:
@@ -30,6 +33,15 @@ class RingdownMode:
     amplitude : float
         Initial amplitude, in the unit of the signal.
     phase_rad : float
+        Initial phase (rad).
+    fit_error : float
+        Relative RMS error (-) of the whole fit (every exponential found, this mode among
+        them) against the detrended signal: ``||y - y_fit|| / ||y||``. The same for all the
+        modes of one fit. Under 1 % for a clean ringdown and 0.5-7 % for the 39-bus fault
+        responses of the scenario library; above :data:`FIT_ERROR_LIMIT` the fitted modes do
+        not describe the response (for example a swing held at a limit, or too few modes asked
+        for) and their damping should not be trusted. A small error does not make the choice
+        of the dominant mode unambiguous when two modes of similar size share the band.
     """
 
     freq_hz: float
@@ -37,14 +49,22 @@ class RingdownMode:
     sigma: float
     amplitude: float
     phase_rad: float
+    fit_error: float = float("nan")
+
+    @property
+    def reliable(self) -> bool:
+        """True if :attr:`fit_error` is at most :data:`FIT_ERROR_LIMIT`."""
+        return bool(self.fit_error <= FIT_ERROR_LIMIT)
 
     def to_dict(self) -> dict[str, float]:
+        """The attributes as a dictionary (JSON-ready)."""
         return {
             "freq_hz": self.freq_hz,
             "damping": self.damping,
             "sigma": self.sigma,
             "amplitude": self.amplitude,
             "phase_rad": self.phase_rad,
+            "fit_error": self.fit_error,
         }
 
 
@@ -75,7 +95,8 @@ def matrix_pencil(
     Returns
     -------
     list of RingdownMode
-        Oscillatory modes (positive frequency), largest amplitude first.
+        Oscillatory modes (positive frequency), largest amplitude first, each with the fit's
+        :attr:`~RingdownMode.fit_error`.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -102,6 +123,9 @@ def matrix_pencil(
     k = np.arange(n)[:, None]
     vander = z[None, :] ** k
     res = np.linalg.lstsq(vander, y.astype(complex), rcond=None)[0]
+    norm = float(np.linalg.norm(y))
+    resid = float(np.linalg.norm(y - (vander @ res).real))
+    fit_error = resid / norm if norm > 0 else 0.0
     modes = []
     for sp, r in zip(s_poles, res, strict=True):
         if sp.imag <= 1e-9:
@@ -114,6 +138,7 @@ def matrix_pencil(
                 sigma=float(sp.real),
                 amplitude=float(amp),
                 phase_rad=float(np.angle(r)),
+                fit_error=fit_error,
             )
         )
     return sorted(modes, key=lambda m: -m.amplitude)

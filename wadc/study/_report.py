@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from wadc.grid import FIT_ERROR_LIMIT
 from wadc.study._study import RunOutcome, StudySpec, nearest_mode
 
 
@@ -191,15 +192,15 @@ def run_figures(outcomes: Sequence[RunOutcome], out: Path) -> list[tuple[str, Pa
 def damping_table(outcomes: Sequence[RunOutcome]) -> str:
     """Nonlinear estimate beside the linear prediction, with the run's counters."""
     rows = [
-        "| scenario | controller | signal | f (Hz) | damping (%) | linear f (Hz) "
-        "| linear damping (%) "
+        "| scenario | controller | signal | f (Hz) | damping (%) | fit error (%) "
+        "| linear f (Hz) | linear damping (%) "
         "| settling (s) | saturated (s) | frames lost / late | loop latency p50 / p99 (ms) "
         "| recording |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for o in outcomes:
         if o.error:
-            rows.append(f"| {o.scenario} | {o.controller} | error: {o.error} |" + " |" * 9)
+            rows.append(f"| {o.scenario} | {o.controller} | error: {o.error} |" + " |" * 10)
             continue
         s = o.summary
         osc = {**s.get("oscillation", {}), **o.estimate}
@@ -208,10 +209,13 @@ def damping_table(outcomes: Sequence[RunOutcome]) -> str:
         lost = fr.get("lost_pmu_to_pdc", 0) + fr.get("lost_pdc_to_controller", 0)
         lat = s.get("latency", {}) or {}
         p50, p99 = lat.get("sim_p50_s"), lat.get("sim_p99_s")
+        fit = osc.get("fit_error")
+        doubt = " ?" if fit is not None and fit > FIT_ERROR_LIMIT else ""
         rows.append(
             f"| {o.scenario} | {o.controller} | {osc.get('signal', '-')} "
             f"| {_num(osc.get('freq_hz'), '.3f')} "
-            f"| {_pct(osc.get('damping'))} | {_num(pred.get('freq_hz'), '.3f')} "
+            f"| {_pct(osc.get('damping'))}{doubt} | {_pct(fit)} "
+            f"| {_num(pred.get('freq_hz'), '.3f')} "
             f"| {_pct(pred.get('damping'))} | {_num(osc.get('settling_time_s'), '.1f')} "
             f"| {_num(s.get('saturation_time_s'), '.1f')} "
             f"| {lost} / {fr.get('late_at_pdc', '-')} "
@@ -270,7 +274,10 @@ def write_report(
         "unless the study says otherwise), fitted by the matrix pencil from 0.5 s after the last "
         "event; the linear prediction is the closed-loop mode nearest in "
         "frequency, at the scenario's operating point, with the scenario's loop delay as a Pade "
-        "approximation.",
+        "approximation. The fit error is the relative RMS error of the whole fit against the "
+        f"response; above {100 * FIT_ERROR_LIMIT:.0f} % (marked ?) the fitted modes do not "
+        "describe the response and that damping figure is not to be trusted (a small error "
+        "does not settle which mode dominates when two of similar size share the band).",
         "",
         damping_table(outcomes),
     ]

@@ -245,7 +245,9 @@ def estimate_damping(
     m = dominant_mode(t[sel][::step], y[sel][::step], band_hz=spec.band_hz)
     out: dict[str, Any] = {"signal": spec.damping_signal, "band_hz": list(spec.band_hz)}
     if m is not None:
-        out.update(freq_hz=m.freq_hz, damping=m.damping, amplitude=m.amplitude)
+        out.update(
+            freq_hz=m.freq_hz, damping=m.damping, amplitude=m.amplitude, fit_error=m.fit_error
+        )
     return out
 
 
