@@ -9,26 +9,25 @@ the end and returns the summary.
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from . import _msgs as M
 from ._controller import load_controller_file
+from ._graph_recorder import GraphRecorder, graph_topics
 from ._grid_sim import GridSimCore
-from ._node_common import NAMESPACE, TOPICS, pmu_topic
+from ._node_common import NAMESPACE
 from ._pmu_pdc_node import PmuPdcCore
-from ._recorder import McapRecorder
 from ._scenario import Scenario, controller_path, load_scenario
 from ._summary import summarize
-from ._transport import LOOPBACK_CONFIG, Participant, QosProfile, resolve_topic_name
+from ._transport import LOOPBACK_CONFIG, Participant
 from ._wadc_node import WadcCore
 
 __all__ = [
@@ -49,6 +48,7 @@ ENCLAVE = {
     "pmu": "/wadc/pmu",
     "controller": "/wadc/controller",
     "attack": "/wadc/controller",
+    "recorder": "/wadc/recorder",
 }
 """Enclave of each node in a secured run (the injector holds the controller's credentials)."""
 
@@ -192,75 +192,6 @@ def run_in_process(
     return RunResult(res, summary)
 
 
-def graph_topics(
-    scenario: Scenario, controller: bool = True, pmu_reliable: bool = False
-) -> list[tuple[str, Any, QosProfile]]:
-    """Fully qualified topics of a run with their types and the recorder's QoS."""
-    deep = QosProfile(depth=5000, reliable=True)
-    best = QosProfile(depth=5000, reliable=False)
-    pmu_q = deep if pmu_reliable else best
-    ns = NAMESPACE
-    out = [
-        (TOPICS["clock"], M.Clock, best),
-        (resolve_topic_name(TOPICS["raw"], ns), M.PdcFrame, deep),
-        (resolve_topic_name(TOPICS["modulation"], ns), M.ExciterCommand, deep),
-        (resolve_topic_name(TOPICS["aligned"], ns), M.PdcFrame, deep),
-    ]
-    out += [(resolve_topic_name(pmu_topic(i), ns), M.PhasorFrame, pmu_q) for i in scenario.pmu_ids]
-    if controller:
-        out += [
-            (resolve_topic_name(TOPICS["command"], ns), M.ExciterCommand, deep),
-            (resolve_topic_name(TOPICS["status"], ns), M.ControllerStatus, deep),
-        ]
-    return out
-
-
-class _Recorder:
-    """Subscribes to every topic of the run and writes the raw samples to MCAP (a thread).
-
-    The samples are recorded as the CDR bytes received (never decoded). The thread drains all
-    readers every ``batch_s`` (s) and writes each topic's samples as one batch, so a busy
-    graph costs one wake-up per batch rather than one per message; the readers' history
-    (KEEP_LAST 5000) holds far more than a batch. Log time = time of the drain.
-    """
-
-    def __init__(
-        self,
-        node: Participant,
-        topics: list,
-        path: Path,
-        meta: dict,
-        att: dict,
-        batch_s: float = 0.002,
-    ) -> None:
-        self.rec = McapRecorder(path, meta, att)
-        self.subs = [node.create_subscription(t, typ, q) for t, typ, q in topics]
-        self.batch_s = batch_s
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _drain(self) -> int:
-        n = 0
-        now = time.time_ns()
-        for sub in self.subs:
-            items = sub.take_raw_data(4096)
-            if items:
-                self.rec.write_batch(sub.topic, sub.type_name, items, now)
-                n += len(items)
-        return n
-
-    def _run(self) -> None:
-        while not self._stop.wait(self.batch_s):
-            self._drain()
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(5)
-        self._drain()
-        self.rec.close()
-
-
 def _node_cmd(module: str, params: dict[str, Any], python: str | None = None) -> list[str]:
     cmd = [python or sys.executable, "-m", f"wadc_ros.{module}", "--ros-args"]
     for k, v in params.items():
@@ -321,8 +252,9 @@ def run_scenario(
         QoS of the per-PMU topics.
     secure : path-like, optional
         DDS Security keystore (``wadc keystore create``): every node joins with its enclave's
-        credentials and runs under the secured interpreter. Recording is not available in a
-        secured run (the recorder runs in this process, which has no DDS Security).
+        credentials and runs under the secured interpreter. With ``record`` the recorder then
+        runs as a node process too (``wadc_ros.recorder_node``, enclave ``/wadc/recorder``),
+        since this process has no DDS Security.
     secure_python : path-like, optional
         The secured interpreter (default ``.venv-secure/bin/python`` next to the repository).
     rt_priority : int
@@ -342,9 +274,6 @@ def run_scenario(
     dom = int(domain_id) if domain_id is not None else 1 + os.getpid() % 200
     python = None
     if secure is not None:
-        if record:
-            msg = "recording a secured run is not supported (the recorder has no DDS Security)"
-            raise ValueError(msg)
         from ._security import Keystore
 
         ks = Keystore(Path(secure).resolve())
@@ -412,7 +341,6 @@ def run_scenario(
     files = []
     try:
         if record:
-            node = Participant(dom, "recorder", namespace=NAMESPACE)
             meta = {
                 "scenario": {
                     "name": sc.name,
@@ -422,17 +350,37 @@ def run_scenario(
                 },
                 "controller": {"file": cf, "name": model.name if model else "none"},
             }
-            att = {Path(scenario_file).name: sc.text.encode()}
-            if cfile:
-                att[cfile.name] = cfile.read_bytes()
-            recorder = _Recorder(
-                node,
-                graph_topics(sc, model is not None, pmu_qos == "reliable"),
-                Path(record),
-                meta,
-                att,
-            )
-        for name in ("attack", "controller", "pmu", "grid_sim"):
+            if secure is None:  # a thread of this process
+                att = {Path(scenario_file).name: sc.text.encode()}
+                if cfile:
+                    att[cfile.name] = cfile.read_bytes()
+                node = Participant(dom, "recorder", namespace=NAMESPACE)
+                recorder = GraphRecorder(
+                    node,
+                    graph_topics(sc, model is not None, pmu_qos == "reliable"),
+                    Path(record),
+                    meta,
+                    att,
+                )
+            else:  # this process has no DDS Security: a recorder node on its enclave
+                meta_file = wd / "recorder_meta.json"
+                files_att = [str(Path(scenario_file).resolve())]
+                files_att += [str(cfile.resolve())] if cfile else []
+                meta_file.write_text(
+                    json.dumps({"metadata": meta, "attachments": files_att}), encoding="utf-8"
+                )
+                specs["recorder"] = (
+                    "recorder_node",
+                    {
+                        "scenario": base["scenario"],
+                        "domain_id": dom,
+                        "output": str(Path(record).resolve()),
+                        "controller": model is not None,
+                        "pmu_qos": pmu_qos,
+                        "metadata_file": str(meta_file),
+                    },
+                )
+        for name in ("recorder", "attack", "controller", "pmu", "grid_sim"):
             if name not in specs:
                 continue
             module, params = specs[name]
@@ -453,8 +401,8 @@ def run_scenario(
             procs["grid_sim"].kill()
         time.sleep(0.3 if mode == "realtime" else 0.1)
     finally:
-        for name in ("attack", "controller", "pmu", "grid_sim"):
-            if name in procs:
+        for name in ("attack", "controller", "pmu", "grid_sim", "recorder"):
+            if name in procs:  # the recorder last: it drains what the others sent
                 _stop(procs[name])
         for fh in files:
             fh.close()
@@ -462,8 +410,6 @@ def run_scenario(
             recorder.close()
         if node is not None:
             node.close()
-    import json
-
     results = {}
     for name in procs:
         f = wd / f"{name}.json"
