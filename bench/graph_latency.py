@@ -5,8 +5,9 @@ Ten PMUs at 60 frames/s, realtime clock, no injected delay or loss on any link, 
 instant and the wall time at which the command computed from them arrives back (grid_sim ->
 pmu/PDC -> controller -> grid_sim, three DDS hops). Runs the graph ``--runs`` times in each
 configuration, interleaved, and prints side by side the median p50/p90/p99 (target p99 < 5 ms),
-the share of commands later than 5 ms, the CPU per reporting period of each node, and the
-codec cost per message. The configurations are the serializer (``--codec``: the generated
+the share of commands later than 5 ms, the CPU per reporting period of each node, the
+breakdown of the critical path (each DDS hop, each node's work: ``HOPS``), and the codec cost
+per message. The configurations are the serializer (``--codec``: the generated
 codec, cyclonedds-python's, or both) times the scheduling of the three nodes (``--sched``:
 normal, ``SCHED_FIFO`` at ``--rt-priority``, or both). ``--load N`` keeps N busy-looping
 processes at normal priority running during every run, the way a shared machine is loaded.
@@ -35,6 +36,15 @@ from wadc_ros._orchestrate import run_scenario  # noqa: E402
 from wadc_ros._transport import CODEC_ENV  # noqa: E402
 
 NODES = ("grid_sim", "pmu", "controller")
+HOPS = (  # (label, node result, key): the critical path in order
+    ("grid->pmu", "pmu", "wall_hop_in_s"),
+    ("pmu", "pmu", "wall_work_s"),
+    ("pmu->ctl", "controller", "wall_hop_in_s"),
+    ("ctl", "controller", "wall_work_s"),
+    ("ctl->grid", "grid_sim", "wall_hop_in_s"),
+)
+"""Breakdown: each hop from the writer's DDS source time stamp to the reader's take (decode
+included), and each node's work from that take to its own publication."""
 
 
 def _one(sc: Path, codec: str, rt_priority: int) -> dict:
@@ -47,7 +57,14 @@ def _one(sc: Path, codec: str, rt_priority: int) -> dict:
     lat = np.asarray(g["wall_latency_s"]) * 1e3
     lat = lat[len(lat) // 10 :]  # skip the start-up transient
     steps = len(g["t"])
+    hops = {}
+    for label, node, key in HOPS:
+        x = np.asarray(res.results[node].get(key, []), dtype=float) * 1e3
+        x = x[len(x) // 10 :]
+        hops[f"{label} p50"] = float(np.percentile(x, 50)) if x.size else np.nan
+        hops[f"{label} p99"] = float(np.percentile(x, 99)) if x.size else np.nan
     return {
+        **hops,
         "p50": float(np.percentile(lat, 50)),
         "p90": float(np.percentile(lat, 90)),
         "p99": float(np.percentile(lat, 99)),
@@ -111,6 +128,12 @@ def main() -> int:
             + ", ".join(f"{r['p99']:.2f}" for r in runs)
             + f" (target p99 < 5 ms: {'met' if m['p99'] < 5 else 'NOT met'})"
         )
+    print("breakdown of the critical path, ms (median over runs of each run's p50 / p99):")
+    print(f"{'codec':<11} {'sched':<14}" + "".join(f" {h[0]:>13}" for h in HOPS))
+    for (c, prio), m in med.items():
+        sched = f"SCHED_FIFO {prio}" if prio else "normal"
+        cells = "".join(f" {m[h[0] + ' p50']:>5.2f} / {m[h[0] + ' p99']:>5.2f}" for h in HOPS)
+        print(f"{c:<11} {sched:<14}{cells}")
     if len(codecs) == 2:
         for prio in prios[args.sched]:
             a, b = med[("cyclonedds", prio)], med[("generated", prio)]

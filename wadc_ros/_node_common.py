@@ -14,6 +14,7 @@ import os
 import signal
 import sys
 import time
+from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -26,6 +27,7 @@ __all__ = [
     "NAMESPACE",
     "TOPICS",
     "GRAPH_QOS",
+    "HopTimes",
     "StopFlag",
     "freeze_gc",
     "node_security",
@@ -221,6 +223,36 @@ def set_realtime_priority(node: str, priority: int) -> str:
         log(node, f"WARNING: rt_priority {priority} not applied ({why}): normal scheduling")
         return f"SCHED_OTHER (SCHED_FIFO {priority} refused: {why})"
     return f"SCHED_FIFO {priority}"
+
+
+class HopTimes:
+    """Wall-clock timing of a node's part of the critical path, for the latency breakdown.
+
+    Per input message: ``hop_in`` = its arrival (after the take and decode) minus the writer's
+    DDS source time stamp (both from this host's clock), ``work`` = from that arrival to the
+    publication of what the node made of it. ``bench/graph_latency.py`` prints them per hop.
+    The pmu node times the sets it releases on the raw message's arrival (links without
+    delay); a set released later by the emulated ``pmu_to_pdc`` delay is not timed.
+
+    Parameters
+    ----------
+    keep : int
+        Number of most recent messages kept.
+    """
+
+    def __init__(self, keep: int = 5000) -> None:
+        self.hop_in: deque[float] = deque(maxlen=keep)
+        self.work: deque[float] = deque(maxlen=keep)
+
+    def add(self, source_ns: int, arrival_ns: int, done_ns: int | None = None) -> None:
+        """Record one message (ns since the epoch); ``done_ns`` None: no output to time."""
+        self.hop_in.append((arrival_ns - source_ns) * 1e-9)
+        if done_ns is not None:
+            self.work.append((done_ns - arrival_ns) * 1e-9)
+
+    def result(self) -> dict[str, list[float]]:
+        """``{"wall_hop_in_s": [...], "wall_work_s": [...]}`` (s)."""
+        return {"wall_hop_in_s": list(self.hop_in), "wall_work_s": list(self.work)}
 
 
 def write_result(path: str, data: dict[str, Any]) -> None:

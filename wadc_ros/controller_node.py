@@ -17,6 +17,7 @@ from ._node_common import (
     GRAPH_QOS,
     NAMESPACE,
     TOPICS,
+    HopTimes,
     StopFlag,
     freeze_gc,
     log,
@@ -27,7 +28,7 @@ from ._node_common import (
     wait_matched,
     write_result,
 )
-from ._pmu_pdc_node import STEP_FRAME_ID
+from ._pmu_pdc_node import PDC_FRAME_ID, STEP_FRAME_ID
 from ._scenario import controller_path, load_scenario
 from ._transport import CLOCK, RELIABLE_DEFAULT, Participant
 from ._wadc_node import WadcCore
@@ -78,13 +79,17 @@ def main(argv: list[str] | None = None) -> int:
         period, buffered, ref, last_step = sc.period_s, [], None, None
         freeze_gc()
 
-        def emit(now_s: float) -> None:
+        def emit(now_s: float) -> int:
             pub_cmd.publish(core.step(now_s))
+            done = time.time_ns()
             pub_st.publish(core.status(now_s))
+            return done
 
+        hops = HopTimes()
         cpu0, tcpu0 = time.process_time(), time.thread_time()
         while not stop:
             msgs = sub.take()
+            t_take = time.time_ns()
             if lockstep:
                 for m in msgs:
                     if m.header.frame_id != STEP_FRAME_ID:
@@ -115,8 +120,11 @@ def main(argv: list[str] | None = None) -> int:
                 if (nxt is not None and nxt <= now + 1e-9) or (
                     last_step is not None and now - last_step >= 1.5 * period
                 ):
-                    emit(now)
+                    done = emit(now)
                     last_step = now
+                    sets = [m for m in msgs if m.header.frame_id == PDC_FRAME_ID]
+                    if sets:
+                        hops.add(sets[-1].sample_info.source_timestamp, t_take, done)
             if not msgs:
                 timeout = 0.05
                 if not lockstep:  # sleep until the next release or hold step, not a fixed poll
@@ -128,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
                 waiter.wait(max(0.0, timeout))
         res = {**core.result(), "clock": "lockstep" if lockstep else "realtime"}
         res["scheduling"] = sched
+        res.update(hops.result())
         res["loop_cpu_s"] = time.process_time() - cpu0
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         write_result(p["result_file"], res)

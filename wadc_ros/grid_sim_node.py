@@ -17,6 +17,7 @@ from ._node_common import (
     GRAPH_QOS,
     NAMESPACE,
     TOPICS,
+    HopTimes,
     StopFlag,
     freeze_gc,
     log,
@@ -81,9 +82,14 @@ def main(argv: list[str] | None = None) -> int:
         deadline_misses = 0
         absent = False
 
+        hops = HopTimes()
+
         def take(now_s: float | None) -> None:
             for msg in sub_cmd.take():
-                reason = core.receive_command(msg, now_s, time.time_ns())
+                arrival = time.time_ns()
+                if now_s is not None:  # realtime
+                    hops.add(msg.sample_info.source_timestamp, arrival)
+                reason = core.receive_command(msg, now_s, arrival)
                 if reason != "accepted":
                     log(NODE, f"command seq {msg.seq} from {msg.source!r} rejected: {reason}")
             if sub_pdc is not None:
@@ -132,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         res.update(clock=clock, deadline_misses=deadline_misses, wall_s=time.monotonic() - t_wall0)
         res["scheduling"] = sched
+        res.update(hops.result())
         write_result(p["result_file"], res)
         return 0
     finally:

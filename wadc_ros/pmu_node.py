@@ -14,6 +14,7 @@ from ._node_common import (
     GRAPH_QOS,
     NAMESPACE,
     TOPICS,
+    HopTimes,
     StopFlag,
     freeze_gc,
     log,
@@ -68,16 +69,21 @@ def main(argv: list[str] | None = None) -> int:
         sub_raw = node.create_subscription(TOPICS["raw"], M.PdcFrame, GRAPH_QOS)
         freeze_gc()
         ref = None  # (simulated time s, wall time s) of the latest raw message (realtime)
+        hops = HopTimes()
         cpu0, tcpu0 = time.process_time(), time.thread_time()
         while not stop:
             msgs = sub_raw.take()
+            t_take = time.time_ns()
             for raw in msgs:
                 t_k = M.stamp_to_ns(raw.header.stamp) * 1e-9
                 ref = (t_k, time.monotonic())
                 frames = core.on_raw(raw)
                 now = t_k if lockstep else ref[0] + time.monotonic() - ref[1]
-                for s in core.poll(now):  # the aligned sets first: they are the critical path
+                sets = core.poll(now)
+                for s in sets:  # the aligned sets first: they are the critical path
                     pub_pdc.publish(s)
+                if sets and not lockstep:
+                    hops.add(raw.sample_info.source_timestamp, t_take, time.time_ns())
                 if lockstep:
                     pub_pdc.publish(step_marker(t_k, int(raw.seq)))
                 for f in frames:
@@ -97,6 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         res["loop_thread_cpu_s"] = time.thread_time() - tcpu0
         res["clock"] = "lockstep" if lockstep else "realtime"
         res["scheduling"] = sched
+        res.update(hops.result())
         write_result(p["result_file"], res)
         return 0
     finally:

@@ -149,6 +149,11 @@ def test_killing_controller_zeroes_modulation(files):
     assert elapsed <= watchdog + 0.1
     assert all(not any(v) for t, v in seen if t > zero_t + 0.05)
     assert res.summary["watchdog_trips_s"]
+    # the latency breakdown (the pmu node times only sets released with their raw step: this
+    # scenario's 2 ms pmu_to_pdc delay releases them later, so it has none)
+    grid = res.results["grid_sim"]
+    assert len(grid["wall_hop_in_s"]) > 60 and not grid["wall_work_s"]
+    assert 0 <= min(grid["wall_hop_in_s"]) and max(grid["wall_hop_in_s"]) < 1.0
     sched = res.summary["scheduling"]
     assert set(sched) == {"grid_sim", "pmu"}  # the killed controller wrote no result
     assert all(v == "SCHED_FIFO 10" or "SCHED_FIFO 10 refused" in v for v in sched.values())

@@ -33,6 +33,16 @@ def test_rt_priority_refused_is_reported(monkeypatch, capsys):
     assert "[grid_sim] WARNING: rt_priority 40 not applied" in capsys.readouterr().err
 
 
+def test_hop_times_keep_the_latest_pairs():
+    h = NC.HopTimes(keep=2)
+    for k in range(3):
+        h.add(1_000_000_000 + k, 1_000_500_000 + k, 1_002_500_000 + k)
+    h.add(2_000_000_000, 2_000_100_000)  # input without an output to time
+    r = h.result()
+    assert r["wall_hop_in_s"] == pytest.approx([0.0005, 0.0001])
+    assert r["wall_work_s"] == pytest.approx([0.002, 0.002])
+
+
 _CHILD = """
 import json, os, threading
 from wadc_ros._node_common import set_realtime_priority
