@@ -272,6 +272,9 @@ class Pmu:
 
     def _currents(self, i_lines: Mapping[str, complex] | Sequence[complex]) -> tuple[complex, ...]:
         lines = self.config.lines
+        if type(i_lines) is list or type(i_lines) is tuple:  # the common case, first
+            if len(i_lines) == len(lines):
+                return tuple(map(complex, i_lines))
         if isinstance(i_lines, Mapping):
             try:
                 vals = [i_lines[name] for name in lines]
@@ -285,7 +288,7 @@ class Pmu:
             raise ValueError(
                 f"PMU {self.config.pmu_id!r}: expected {len(lines)} line currents, got {len(vals)}"
             )
-        return tuple(complex(c) for c in vals)
+        return tuple(map(complex, vals))
 
     def _noisy(self, z: list[complex]) -> list[complex]:
         cfg = self.config
@@ -322,9 +325,9 @@ class Pmu:
 
         Notes
         -----
-        Plain Python arithmetic on the few phasors of a PMU: per frame it costs a few
-        microseconds, where numpy's per-call overhead on such tiny arrays cost ten times that
-        (this is the critical path of the node graph's latency).
+        Plain Python arithmetic on the few phasors of a PMU: a few microseconds per frame,
+        where numpy's per-call overhead on such tiny arrays cost two to three times that (this
+        is on the critical path of the node graph's latency).
         """
         cfg = self.config
         rate = cfg.reporting_rate
@@ -336,8 +339,9 @@ class Pmu:
         if prev is not None and t <= prev[0]:
             raise ValueError(f"PMU {cfg.pmu_id!r}: time must increase, got {t} after {prev[0]}")
         self._prev = (t, v, cur)
-        self._buf_v.append(v)
-        self._buf_i.append(cur)
+        if cfg.filter == "moving_average":
+            self._buf_v.append(v)
+            self._buf_i.append(cur)
         k_now = math.floor(t * rate + _EPS_T * rate)
         if k_now < self._k_next:
             return None
@@ -555,8 +559,11 @@ class Pdc:
         isfinite = math.isfinite
         v, cur = complex(f.voltage), [complex(c) for c in f.currents]
         scalars = (f.t_meas, v.real, v.imag, f.frequency, f.rocof, *f.p, *f.q)
-        if not all(isfinite(x) for x in scalars) or not all(
-            isfinite(c.real) and isfinite(c.imag) for c in cur
+        # one sum is finite when every term is (the usual case); only a non-finite sum, which
+        # an overflow of huge finite values also gives, needs the term-by-term check
+        if not (isfinite(sum(scalars)) and isfinite(abs(sum(cur)))) and (
+            not all(map(isfinite, scalars))
+            or not all(isfinite(c.real) and isfinite(c.imag) for c in cur)
         ):
             return "nan"
         lim = self.limits
