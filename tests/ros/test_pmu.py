@@ -253,6 +253,8 @@ def test_pdc_head_of_line_order_under_reordering():
         ({"voltage": 3.0 + 0j}, "out_of_range"),
         ({"rocof": -500.0}, "out_of_range"),
         ({"currents": np.array([1e4 + 0j])}, "out_of_range"),
+        ({"currents": (complex(1e308, 0), complex(1e308, 0))}, "out_of_range"),  # sum overflows
+        ({"currents": (complex(1.0, math.inf),)}, "nan"),
         ({"stat": STAT_PMU_ERROR}, "stat_error"),
     ],
 )
