@@ -231,8 +231,9 @@ class HopTimes:
     Per input message: ``hop_in`` = its arrival (after the take and decode) minus the writer's
     DDS source time stamp (both from this host's clock), ``work`` = from that arrival to the
     publication of what the node made of it. ``bench/graph_latency.py`` prints them per hop.
-    The pmu node times the sets it releases on the raw message's arrival (links without
-    delay); a set released later by the emulated ``pmu_to_pdc`` delay is not timed.
+    The pmu node and the controller time their work only when their input link
+    (``pmu_to_pdc``, ``pdc_to_controller``) has no emulated delay: otherwise the output leaves
+    later, by the delay, and the hops alone are recorded.
 
     Parameters
     ----------
@@ -245,9 +246,9 @@ class HopTimes:
         self.work: deque[float] = deque(maxlen=keep)
 
     def add(self, source_ns: int, arrival_ns: int, done_ns: int | None = None) -> None:
-        """Record one message (ns since the epoch); ``done_ns`` None: no output to time."""
+        """Record one message (ns since the epoch); ``done_ns`` None (or 0): no output timed."""
         self.hop_in.append((arrival_ns - source_ns) * 1e-9)
-        if done_ns is not None:
+        if done_ns:
             self.work.append((done_ns - arrival_ns) * 1e-9)
 
     def result(self) -> dict[str, list[float]]:

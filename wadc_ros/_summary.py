@@ -16,7 +16,7 @@ import numpy as np
 
 from wadc.grid import FIT_ERROR_LIMIT, dominant_mode, settling_time
 
-__all__ = ["format_summary", "oscillation_metrics", "summarize"]
+__all__ = ["BREAKDOWN", "format_summary", "latency_breakdown", "oscillation_metrics", "summarize"]
 
 
 def oscillation_metrics(
@@ -74,6 +74,30 @@ def oscillation_metrics(
 def _pct(values: Sequence[float], q: float) -> float | None:
     arr = np.asarray(values, dtype=float)
     return float(np.percentile(arr, q)) if arr.size else None
+
+
+BREAKDOWN = (
+    ("grid->pmu", "pmu", "wall_hop_in_s"),
+    ("pmu", "pmu", "wall_work_s"),
+    ("pmu->controller", "controller", "wall_hop_in_s"),
+    ("controller", "controller", "wall_work_s"),
+    ("controller->grid", "grid_sim", "wall_hop_in_s"),
+)
+"""The wall-clock critical path in order: ``(part, node, result key)`` (see ``HopTimes``)."""
+
+
+def latency_breakdown(results: dict[str, dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """p50 and p99 (s) of each DDS hop and each node's work on the critical path.
+
+    Realtime runs only (lockstep runs record none). A node's work is timed only when its input
+    link has no emulated delay; parts with fewer than 10 samples are left out.
+    """
+    out = {}
+    for part, node, key in BREAKDOWN:
+        x = results.get(node, {}).get(key) or []
+        if len(x) >= 10:
+            out[part] = {"p50_s": _pct(x, 50), "p99_s": _pct(x, 99), "n": len(x)}
+    return out
 
 
 def summarize(
@@ -141,6 +165,7 @@ def summarize(
         "wall_p50_s": _pct(wall, 50),
         "wall_p99_s": _pct(wall, 99),
         "controller_compute_p99_s": ct.get("compute_p99_s"),
+        "breakdown": latency_breakdown(results),
     }
     if ct:
         out["controller"] = {
@@ -203,6 +228,12 @@ def format_summary(s: dict[str, Any]) -> str:
         f"  latency measurement->command: simulated p50 {_ms(lat['sim_p50_s'])} p99 "
         f"{_ms(lat['sim_p99_s'])}; wall p50 {_ms(lat['wall_p50_s'])} p99 {_ms(lat['wall_p99_s'])}"
     )
+    parts = lat.get("breakdown") or {}
+    if parts:
+        lines.append(
+            "  wall latency by part, p50 / p99: "
+            + ", ".join(f"{k} {_ms(v['p50_s'])} / {_ms(v['p99_s'])}" for k, v in parts.items())
+        )
     sched = s.get("scheduling") or {}
     if any(v != "SCHED_OTHER" for v in sched.values()):
         lines.append("  scheduling: " + ", ".join(f"{n} {v}" for n, v in sched.items()))

@@ -86,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             return done
 
         hops = HopTimes()
+        link = core.link_config
+        instant = link.delay_s == 0 and link.jitter.kind == "none"  # pdc_to_controller
         cpu0, tcpu0 = time.process_time(), time.thread_time()
         while not stop:
             msgs = sub.take()
@@ -117,14 +119,17 @@ def main(argv: list[str] | None = None) -> int:
                 for m in msgs:
                     core.on_pdc(m, now)
                 nxt = core.link.next_release_s()
+                done = None
                 if (nxt is not None and nxt <= now + 1e-9) or (
                     last_step is not None and now - last_step >= 1.5 * period
                 ):
                     done = emit(now)
                     last_step = now
-                    sets = [m for m in msgs if m.header.frame_id == PDC_FRAME_ID]
-                    if sets:
-                        hops.add(sets[-1].sample_info.source_timestamp, t_take, done)
+                sets = [m for m in msgs if m.header.frame_id == PDC_FRAME_ID]
+                if sets:  # the work is timed only when the set is used on arrival
+                    hops.add(
+                        sets[-1].sample_info.source_timestamp, t_take, done if instant else None
+                    )
             if not msgs:
                 timeout = 0.05
                 if not lockstep:  # sleep until the next release or hold step, not a fixed poll
