@@ -6,8 +6,9 @@ instant and the wall time at which the command computed from them arrives back (
 pmu/PDC -> controller -> grid_sim, three DDS hops). Runs the graph ``--runs`` times in each
 configuration, interleaved, and prints side by side the median p50/p90/p99 (target p99 < 5 ms),
 the share of commands later than 5 ms, the CPU per reporting period of each node, the
-breakdown of the critical path (each DDS hop, each node's work: ``HOPS``), and the codec cost
-per message. The configurations are the serializer (``--codec``: the generated
+breakdown of the critical path (each DDS hop, each node's work:
+``wadc_ros._summary.BREAKDOWN``; the first tenth of each run left out, as for the total), and the
+codec cost per message. The configurations are the serializer (``--codec``: the generated
 codec, cyclonedds-python's, or both) times the scheduling of the three nodes (``--sched``:
 normal, ``SCHED_FIFO`` at ``--rt-priority``, or both). ``--load N`` keeps N busy-looping
 processes at normal priority running during every run, the way a shared machine is loaded.
@@ -33,18 +34,14 @@ sys.path.insert(0, str(REPO))
 
 from bench._common import codec_costs, write_controller, write_scenario  # noqa: E402
 from wadc_ros._orchestrate import run_scenario  # noqa: E402
+from wadc_ros._summary import BREAKDOWN  # noqa: E402
 from wadc_ros._transport import CODEC_ENV  # noqa: E402
 
 NODES = ("grid_sim", "pmu", "controller")
-HOPS = (  # (label, node result, key): the critical path in order
-    ("grid->pmu", "pmu", "wall_hop_in_s"),
-    ("pmu", "pmu", "wall_work_s"),
-    ("pmu->ctl", "controller", "wall_hop_in_s"),
-    ("ctl", "controller", "wall_work_s"),
-    ("ctl->grid", "grid_sim", "wall_hop_in_s"),
-)
-"""Breakdown: each hop from the writer's DDS source time stamp to the reader's take (decode
-included), and each node's work from that take to its own publication."""
+
+
+def _sched(prio: int) -> str:
+    return f"SCHED_FIFO {prio}" if prio else "normal"
 
 
 def _one(sc: Path, codec: str, rt_priority: int) -> dict:
@@ -58,7 +55,7 @@ def _one(sc: Path, codec: str, rt_priority: int) -> dict:
     lat = lat[len(lat) // 10 :]  # skip the start-up transient
     steps = len(g["t"])
     hops = {}
-    for label, node, key in HOPS:
+    for label, node, key in BREAKDOWN:
         x = np.asarray(res.results[node].get(key, []), dtype=float) * 1e3
         x = x[len(x) // 10 :]
         hops[f"{label} p50"] = float(np.percentile(x, 50)) if x.size else np.nan
@@ -118,9 +115,8 @@ def main() -> int:
     med = {}
     for (c, prio), runs in out.items():
         m = med[(c, prio)] = {k: statistics.median(r[k] for r in runs) for k in runs[0]}
-        sched = f"SCHED_FIFO {prio}" if prio else "normal"
         print(
-            f"{c:<11} {sched:<14} {m['p50']:>7.2f} {m['p90']:>7.2f} {m['p99']:>7.2f} "
+            f"{c:<11} {_sched(prio):<14} {m['p50']:>7.2f} {m['p90']:>7.2f} {m['p99']:>7.2f} "
             f"{m['max']:>7.1f} {m['over5']:>7.2f}" + "".join(f" {m[n]:>14.0f}" for n in NODES)
         )
         print(
@@ -129,11 +125,10 @@ def main() -> int:
             + f" (target p99 < 5 ms: {'met' if m['p99'] < 5 else 'NOT met'})"
         )
     print("breakdown of the critical path, ms (median over runs of each run's p50 / p99):")
-    print(f"{'codec':<11} {'sched':<14}" + "".join(f" {h[0]:>13}" for h in HOPS))
+    print(f"{'codec':<11} {'sched':<14}" + "".join(f" {h[0]:>16}" for h in BREAKDOWN))
     for (c, prio), m in med.items():
-        sched = f"SCHED_FIFO {prio}" if prio else "normal"
-        cells = "".join(f" {m[h[0] + ' p50']:>5.2f} / {m[h[0] + ' p99']:>5.2f}" for h in HOPS)
-        print(f"{c:<11} {sched:<14}{cells}")
+        cells = "".join(f" {m[h[0] + ' p50']:>8.2f} / {m[h[0] + ' p99']:>5.2f}" for h in BREAKDOWN)
+        print(f"{c:<11} {_sched(prio):<14}{cells}")
     if len(codecs) == 2:
         for prio in prios[args.sched]:
             a, b = med[("cyclonedds", prio)], med[("generated", prio)]

@@ -398,6 +398,11 @@ class LinkConfig:
             allow_reorder=reorder,
         )
 
+    @property
+    def instant(self) -> bool:
+        """True if every message leaves the link the moment it enters (no delay, no jitter)."""
+        return self.delay_s == 0 and isinstance(self.jitter, NoJitter)
+
     def to_dict(self) -> dict[str, Any]:
         """Return a mapping that :meth:`from_dict` accepts (round trip)."""
 
@@ -511,10 +516,9 @@ class Link:
         the ordering constraint of ``allow_reorder = False``.
         """
         cfg = self.config
+        key_text = _canon(key)  # also checks the key
         if not self._random:
-            _canon(key)  # the key is still checked
             return float(stamp_s) + cfg.delay_s
-        key_text = _canon(key)
         u_delay, u_loss, _, _ = _uniforms(self.seed, cfg.name, "msg", key_text)
         loss = cfg.loss
         if isinstance(loss, BernoulliLoss):

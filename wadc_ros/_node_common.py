@@ -34,6 +34,7 @@ __all__ = [
     "parse_parameters",
     "pmu_topic",
     "set_realtime_priority",
+    "valid_rt_priority",
     "wait_matched",
     "write_result",
 ]
@@ -190,6 +191,11 @@ def freeze_gc() -> None:
     gc.freeze()
 
 
+def valid_rt_priority(priority: Any) -> bool:
+    """Whether ``priority`` is an ``rt_priority``: an int 0-99 (0 = normal scheduling)."""
+    return not isinstance(priority, bool) and isinstance(priority, int) and 0 <= priority <= 99
+
+
 def set_realtime_priority(node: str, priority: int) -> str:
     """Run this process's threads under ``SCHED_FIFO`` at ``priority`` (1-99); 0 leaves it.
 
@@ -212,7 +218,7 @@ def set_realtime_priority(node: str, priority: int) -> str:
     SystemExit
         If ``priority`` is not an integer in 0-99.
     """
-    if isinstance(priority, bool) or not isinstance(priority, int) or not 0 <= priority <= 99:
+    if not valid_rt_priority(priority):
         raise SystemExit(f"{node}: parameter 'rt_priority' must be an int 0-99, got {priority!r}")
     if priority == 0:
         return "SCHED_OTHER"

@@ -23,7 +23,7 @@ from typing import Any
 from ._controller import load_controller_file
 from ._graph_recorder import GraphRecorder, graph_topics
 from ._grid_sim import GridSimCore
-from ._node_common import NAMESPACE
+from ._node_common import NAMESPACE, valid_rt_priority
 from ._pmu_pdc_node import PmuPdcCore
 from ._scenario import Scenario, controller_path, load_scenario
 from ._summary import summarize
@@ -290,9 +290,7 @@ def run_scenario(
     env = dict(os.environ)
     env.setdefault("CYCLONEDDS_URI", LOOPBACK_CONFIG.as_uri())
     rec_n = 1 if record else 0
-    if isinstance(rt_priority, bool) or not isinstance(rt_priority, int):
-        raise ValueError(f"rt_priority must be an int 0-99, got {rt_priority!r}")
-    if not 0 <= rt_priority <= 99:
+    if not valid_rt_priority(rt_priority):
         raise ValueError(f"rt_priority must be an int 0-99, got {rt_priority!r}")
     base = {
         "scenario": str(Path(scenario_file).resolve()),
@@ -319,10 +317,7 @@ def run_scenario(
         ),
     }
     if sc.attack is not None:
-        specs["attack"] = (
-            "attack_node",
-            {"scenario": base["scenario"], "domain_id": dom},
-        )  # normal
+        specs["attack"] = ("attack_node", {"scenario": base["scenario"], "domain_id": dom})
         specs["attack"][1]["controller_file"] = cf if cfile else ""
     if model:
         specs["controller"] = (

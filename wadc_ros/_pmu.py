@@ -272,16 +272,13 @@ class Pmu:
 
     def _currents(self, i_lines: Mapping[str, complex] | Sequence[complex]) -> tuple[complex, ...]:
         lines = self.config.lines
-        if type(i_lines) is list or type(i_lines) is tuple:  # the common case, first
-            if len(i_lines) == len(lines):
-                return tuple(map(complex, i_lines))
-        if isinstance(i_lines, Mapping):
+        if isinstance(i_lines, list | tuple):  # the common case first (before the ABC check)
+            vals = i_lines
+        elif isinstance(i_lines, Mapping):
             try:
                 vals = [i_lines[name] for name in lines]
             except KeyError as e:
                 raise ValueError(f"PMU {self.config.pmu_id!r}: no current for line {e}") from None
-        elif isinstance(i_lines, list | tuple):
-            vals = i_lines
         else:
             vals = np.asarray(i_lines, dtype=complex).ravel().tolist() if len(lines) else []
         if len(vals) != len(lines):

@@ -86,8 +86,7 @@ def main(argv: list[str] | None = None) -> int:
             return done
 
         hops = HopTimes()
-        link = core.link_config
-        instant = link.delay_s == 0 and link.jitter.kind == "none"  # pdc_to_controller
+        instant = core.link_config.instant  # pdc_to_controller: no emulated delay
         cpu0, tcpu0 = time.process_time(), time.thread_time()
         while not stop:
             msgs = sub.take()

@@ -70,8 +70,7 @@ def main(argv: list[str] | None = None) -> int:
         freeze_gc()
         ref = None  # (simulated time s, wall time s) of the latest raw message (realtime)
         hops = HopTimes()
-        link = sc.links["pmu_to_pdc"]
-        instant = link.delay_s == 0 and link.jitter.kind == "none"
+        instant = sc.links["pmu_to_pdc"].instant
         cpu0, tcpu0 = time.process_time(), time.thread_time()
         while not stop:
             msgs = sub_raw.take()
@@ -84,11 +83,11 @@ def main(argv: list[str] | None = None) -> int:
                 sets = core.poll(now)
                 for s in sets:  # the aligned sets first: they are the critical path
                     pub_pdc.publish(s)
-                if not lockstep:  # the work is timed when the sets go out on arrival
-                    done = time.time_ns() if sets and instant else None
-                    hops.add(raw.sample_info.source_timestamp, t_take, done)
                 if lockstep:
                     pub_pdc.publish(step_marker(t_k, int(raw.seq)))
+                else:  # the work is timed when the sets go out on arrival
+                    done = time.time_ns() if sets and instant else None
+                    hops.add(raw.sample_info.source_timestamp, t_take, done)
                 for f in frames:
                     pubs[f.pmu_id].publish(f)
             if not lockstep and ref is not None:

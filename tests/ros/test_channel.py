@@ -269,3 +269,10 @@ def test_from_dict_defaults_and_round_trip():
     assert full.jitter == UniformJitter(-0.01, 0.01)
     assert LinkConfig.from_dict(full.to_dict()) == full
     assert LinkConfig.from_dict({"jitter": "none", "loss": "none"}, name="l3").loss.kind == "none"
+
+
+def test_instant_link_means_no_delay_and_no_jitter():
+    assert LinkConfig("a").instant
+    assert LinkConfig("a", loss=BernoulliLoss(0.5)).instant  # loss does not delay
+    assert not LinkConfig("a", delay_s=0.01).instant
+    assert not LinkConfig("a", jitter=UniformJitter(0.0, 0.01)).instant
