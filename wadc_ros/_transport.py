@@ -27,7 +27,7 @@ import os
 import re
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -610,11 +610,19 @@ class Subscription:
         assert self._reader is not None, "subscription is closed"
         if self._decode is None:
             return [s for s in self._reader.take(n) if not hasattr(s, "key_sample")]
+        return [msg for msg, _data, _info in self._decoded(self._take(n, "samples"), self._decode)]
+
+    def _take(self, n: int, what: str) -> list[tuple[bytes, Any]]:
+        """``(cdr bytes, SampleInfo)`` of up to ``n`` samples taken from the reader."""
         ret = _take(self._ref, n)
         if type(ret) is int:
-            raise DDSException(ret, f"taking samples on {self.topic}")
-        out = []
-        decode = self._decode
+            raise DDSException(ret, f"taking {what} on {self.topic}")
+        return ret
+
+    def _decoded(
+        self, ret: list[tuple[bytes, Any]], decode: Callable[[bytes], Any]
+    ) -> Iterator[tuple[Any, bytes, Any]]:
+        """``(message, bytes, info)`` of the valid samples; undecodable ones are counted."""
         for data, info in ret:
             if not info.valid_data:
                 continue
@@ -624,8 +632,7 @@ class Subscription:
                 self.malformed += 1
                 continue
             msg.sample_info = info
-            out.append(msg)
-        return out
+            yield msg, data, info
 
     def take_both(self, n: int = 256) -> list[tuple[Any, RawSample]]:
         """Take up to ``n`` samples as ``(message, RawSample)`` pairs: decoded once, bytes kept.
@@ -645,23 +652,13 @@ class Subscription:
             Oldest first.
         """
         assert self._reader is not None, "subscription is closed"
-        ret = _take(self._ref, n)
-        if type(ret) is int:
-            raise DDSException(ret, f"taking samples on {self.topic}")
+        ret = self._take(n, "samples")
         decode = self._decode or (lambda d: self.msg_type.deserialize(d, has_header=True))
         now = time.time_ns()
-        out = []
-        for data, info in ret:
-            if not info.valid_data:
-                continue
-            try:
-                msg = decode(data)
-            except ValueError:
-                self.malformed += 1
-                continue
-            msg.sample_info = info
-            out.append((msg, RawSample(data, info.source_timestamp, now, info.publication_handle)))
-        return out
+        return [
+            (msg, RawSample(data, info.source_timestamp, now, info.publication_handle))
+            for msg, data, info in self._decoded(ret, decode)
+        ]
 
     def take_raw(self, n: int = 256) -> list[RawSample]:
         """Take up to ``n`` received samples as serialized CDR bytes, without decoding.
@@ -677,9 +674,7 @@ class Subscription:
             The exact bytes received, for recording.
         """
         assert self._reader is not None, "subscription is closed"
-        ret = _take(self._ref, n)
-        if type(ret) is int:
-            raise DDSException(ret, f"taking raw samples on {self.topic}")
+        ret = self._take(n, "raw samples")
         now = time.time_ns()
         return [
             RawSample(data, info.source_timestamp, now, info.publication_handle)
@@ -704,9 +699,7 @@ class Subscription:
             The exact bytes received and the writer's time stamp, oldest first.
         """
         assert self._reader is not None, "subscription is closed"
-        ret = _take(self._ref, n)
-        if type(ret) is int:
-            raise DDSException(ret, f"taking raw samples on {self.topic}")
+        ret = self._take(n, "raw samples")
         return [(data, info.source_timestamp) for data, info in ret if info.valid_data]
 
     def wait(self, timeout_s: float) -> bool:

@@ -21,7 +21,6 @@ The controller file's metadata gains ``design_delay`` (``delay_s``, ``order``, `
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,7 +31,14 @@ import numpy as np
 
 from ._controller_file import read_controller, write_controller
 from ._delay import with_delay
-from ._pipeline import DesignError, DesignResult, DesignSpec, design_from_dict, run_design
+from ._pipeline import (
+    DesignError,
+    DesignResult,
+    DesignSpec,
+    design_from_dict,
+    read_design_toml,
+    run_design,
+)
 
 __all__ = ["DelaySpec", "delay_from_dict", "load_delay_design", "run_delay_design"]
 
@@ -101,11 +107,7 @@ def load_delay_design(path: str | Path) -> tuple[DesignSpec, DelaySpec]:
         The delay (zero when the table is missing).
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignError(f"{path}: invalid TOML: {exc}") from exc
+    doc = read_design_toml(path)
     dly = delay_from_dict(doc.pop("delay", {}), str(path))
     return design_from_dict(doc, path), dly
 

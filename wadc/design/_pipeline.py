@@ -113,15 +113,19 @@ def design_from_dict(doc: Mapping[str, Any], path: Path | None = None) -> Design
     return DesignSpec(**{k: doc[k] for k in doc}, path=path)
 
 
+def read_design_toml(path: Path) -> dict[str, Any]:
+    """The parsed TOML of a design file; invalid TOML is a :class:`DesignError` naming it."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignError(f"{path}: invalid TOML: {exc}") from exc
+
+
 def load_design(path: str | Path) -> DesignSpec:
     """Read a TOML design file."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise DesignError(f"{path}: invalid TOML: {exc}") from exc
-    return design_from_dict(doc, path)
+    return design_from_dict(read_design_toml(path), path)
 
 
 # ------------------------------------------------------------------------------------ the case
